@@ -1,0 +1,2 @@
+//! Actor side of DAIL-GAN: environments and the rollout worker.
+pub mod env;

@@ -1,0 +1,2 @@
+//! Shared pieces of DAIL-GAN.
+pub mod nn;
