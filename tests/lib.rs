@@ -1,1 +1,87 @@
-//! Integration tests live in `tests/`.
+//! Helpers for the integration tests: find the `dail` binary, give each test its own scratch
+//! directory, run commands under a watchdog.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// The `dail` binary under test: `$DAIL_BIN`, else the one built next to this test binary
+/// (`target/<profile>/dail`). Panics with the command that builds it when it is missing.
+pub fn dail_bin() -> PathBuf {
+    if let Ok(p) = std::env::var("DAIL_BIN") {
+        return PathBuf::from(p);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/integration-HASH → target/<profile>/dail
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>");
+    let bin = profile_dir.join("dail");
+    assert!(
+        bin.is_file(),
+        "{} is missing: build it first with `cargo build --release -p dail-launch` \
+         (scripts/test.sh does this), or point DAIL_BIN at a dail binary",
+        bin.display()
+    );
+    bin
+}
+
+/// A fresh scratch directory for one test, under the target directory.
+pub fn scratch(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let base = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .join("it-scratch")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    std::fs::create_dir_all(&base).expect("create scratch dir");
+    base
+}
+
+/// Runs `dail ARGS` and kills it if it outlives `watchdog` (the test then fails with the
+/// captured output): a hang becomes a failure, not a stuck CI job.
+pub fn run_dail(args: &[&str], watchdog: Duration) -> Output {
+    let mut child = Command::new(dail_bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn dail");
+    let t0 = Instant::now();
+    loop {
+        if child.try_wait().expect("try_wait").is_some() {
+            return child.wait_with_output().expect("output");
+        }
+        if t0.elapsed() > watchdog {
+            let _ = child.kill();
+            let out = child.wait_with_output().expect("output");
+            panic!(
+                "watchdog: `dail {}` still running after {watchdog:?}\nstdout:\n{}\nstderr:\n{}",
+                args.join(" "),
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// stdout and stderr of an output, for assertion messages.
+pub fn show(out: &Output) -> String {
+    format!(
+        "status {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+/// Reads a JSON file.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}

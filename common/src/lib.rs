@@ -1,2 +1,17 @@
-//! Shared pieces of DAIL-GAN.
+//! Shared pieces of DAIL-GAN: configuration, wire messages, transport and networks.
+//!
+//! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
+//! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
+//! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
+//! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
+//! - [`normalizer`]: running observation statistics shared by learner and actors;
+//! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
+pub mod config;
+pub mod error;
 pub mod nn;
+pub mod normalizer;
+pub mod policy;
+pub mod transport;
+pub mod wire;
+
+pub use error::CommonError;

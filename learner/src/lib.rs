@@ -1,1 +1,16 @@
-//! placeholder
+//! Learner side of DAIL-GAN: the on-policy batch, TRPO and the learner process loop.
+//!
+//! - [`rollout`]: fragments gathered into a batch, per-env segments for GAE;
+//! - [`trpo`]: the TRPO update, top to bottom;
+//! - [`learner`]: receive, keep the current version only, update, broadcast;
+//! - [`run_files`]: metrics log, saved policy and summary of a run directory.
+//!
+//! Architecture Invariant: the learner never trains on environment steps it takes itself; it
+//! steps environments only to evaluate.
+pub mod error;
+pub mod learner;
+pub mod rollout;
+pub mod run_files;
+pub mod trpo;
+
+pub use error::LearnerError;

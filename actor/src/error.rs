@@ -1,0 +1,22 @@
+//! The error type of `dail-actor`.
+
+use crate::env::EnvError;
+
+/// Errors of environments, rollouts and evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum ActorError {
+    /// An environment refused a request.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// Configuration, transport or wire problems.
+    #[error(transparent)]
+    Common(#[from] dail_common::CommonError),
+    /// Weights of the wrong shape or another run arrived.
+    #[error("actor {actor}: {msg}")]
+    BadWeights {
+        /// Actor index.
+        actor: usize,
+        /// What was wrong.
+        msg: String,
+    },
+}

@@ -1,0 +1,79 @@
+//! Deterministic evaluation: run a policy's mode (argmax / mean) for a number of episodes.
+
+use dail_common::normalizer::ObsNormalizer;
+use dail_common::policy::Policy;
+use serde::{Deserialize, Serialize};
+
+use crate::env::make_env;
+use crate::error::ActorError;
+use crate::seeding::{purpose, stream};
+
+/// Returns and lengths of evaluation episodes, with summary statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    /// Mean episodic return.
+    pub mean: f64,
+    /// Population standard deviation of the episodic return.
+    pub std: f64,
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Every episode's return.
+    pub returns: Vec<f64>,
+    /// Every episode's length.
+    pub lengths: Vec<usize>,
+}
+
+impl EvalResult {
+    /// Summarises a list of (return, length) pairs.
+    pub fn from_episodes(returns: Vec<f64>, lengths: Vec<usize>) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+        Self {
+            mean,
+            std,
+            episodes: returns.len(),
+            returns,
+            lengths,
+        }
+    }
+}
+
+/// Runs `episodes` episodes of `env_id` with deterministic actions. Episode `e` resets from the
+/// evaluation stream `(seed, e)`, so two evaluations with the same seed see the same starts.
+pub fn evaluate(
+    policy: &Policy,
+    norm: &ObsNormalizer,
+    env_id: &str,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalResult, ActorError> {
+    let mut env = make_env(env_id)?;
+    let spec = env.spec().clone();
+    let act_dim = spec.action_space.dim();
+    let mut obs = vec![0.0f32; spec.obs_dim];
+    let mut nobs = vec![0.0f32; spec.obs_dim];
+    let mut action = vec![0.0f32; act_dim];
+    let mut logp = [0.0f32];
+    let mut returns = Vec::with_capacity(episodes);
+    let mut lengths = Vec::with_capacity(episodes);
+    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+    for e in 0..episodes {
+        let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
+        env.reset(&mut rng, &mut obs);
+        let (mut ret, mut len) = (0.0, 0);
+        loop {
+            norm.apply(&obs, &mut nobs);
+            policy.act(&nobs, 1, true, &mut dummy, &mut action, &mut logp);
+            let step = env.step(&action, &mut obs)?;
+            ret += step.reward;
+            len += 1;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        returns.push(ret);
+        lengths.push(len);
+    }
+    Ok(EvalResult::from_episodes(returns, lengths))
+}

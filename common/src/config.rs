@@ -1,0 +1,477 @@
+//! Run configuration: one TOML document, every key documented, every key with a default.
+//!
+//! A config is resolved once (task defaults, then the user's file, then command-line overrides)
+//! and written to `config.toml` in the run directory; every process of a run reads that file, so
+//! the learner and all actors always agree on every setting.
+//!
+//! Unknown keys are errors (`deny_unknown_fields`), so a typo never silently falls back to a
+//! default.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CommonError;
+
+/// The whole configuration of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Task name: `cartpole`, `acrobot`, `pendulum` (single-domain RL tasks).
+    pub task: String,
+    /// Algorithm: `trpo` (policy optimised on the learner domain's true reward).
+    pub algo: String,
+    /// Master seed; actor `i`, env copy `k` draw from streams derived from it.
+    pub seed: u64,
+    /// Number of actor processes.
+    pub actors: usize,
+    /// Training length, evaluation and stopping.
+    pub run: RunConfig,
+    /// Rollout workers.
+    pub actor: ActorConfig,
+    /// Policy and value networks.
+    pub policy: PolicyConfig,
+    /// TRPO hyper-parameters.
+    pub trpo: TrpoConfig,
+    /// Shared-memory transport.
+    pub transport: TransportConfig,
+}
+
+/// Training length, evaluation and stopping rule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Upper bound on environment steps (all actors together) before training stops.
+    pub total_env_steps: u64,
+    /// Evaluate the deterministic policy after the first update past every multiple of this many
+    /// trained env steps (0: never during training).
+    pub eval_every_steps: u64,
+    /// Episodes per evaluation during training.
+    pub eval_episodes: usize,
+    /// Stop as soon as a training-time evaluation reaches this mean return (`None`: never stop early).
+    pub target_return: Option<f64>,
+    /// Episodes of the final deterministic evaluation written to `summary.json`.
+    pub final_eval_episodes: usize,
+}
+
+/// Rollout workers (actor processes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActorConfig {
+    /// Environment copies stepped by each actor; the policy forward pass is batched over them.
+    pub envs_per_actor: usize,
+    /// Upper bound on steps per env copy in one fragment (longer rollouts are sent as several fragments).
+    pub fragment_steps: usize,
+    /// After its quota, wait for the next weights (true, the on-policy default) or keep
+    /// collecting with the held policy (false: fragments of superseded versions are then dropped
+    /// by the learner and counted as stale — a throughput mode that also exercises that guard).
+    pub wait_for_weights: bool,
+}
+
+/// Policy and value networks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Hidden layer widths of the policy network.
+    pub hidden: Vec<usize>,
+    /// Hidden layer widths of the value network.
+    pub value_hidden: Vec<usize>,
+    /// Hidden activation: `tanh` or `relu`.
+    pub activation: crate::nn::Activation,
+    /// Initial log standard deviation of Gaussian policies (continuous actions).
+    pub log_std_init: f32,
+    /// Normalise observations with running mean/variance shared by learner and actors.
+    pub normalize_obs: bool,
+    /// Clip normalised observations to ±this value.
+    pub obs_clip: f32,
+}
+
+/// TRPO hyper-parameters (Schulman et al. 2015, with GAE).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrpoConfig {
+    /// Environment steps per policy update (all actors together; split evenly among live actors).
+    pub batch_steps: usize,
+    /// Discount factor γ.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Trust region: maximum mean KL(π_old ‖ π_new) per update.
+    pub max_kl: f64,
+    /// Conjugate-gradient iterations.
+    pub cg_iters: usize,
+    /// Damping added to the Fisher-vector product (F + δI).
+    pub cg_damping: f64,
+    /// Backtracking line-search steps.
+    pub line_search_steps: usize,
+    /// Step shrink factor of the line search.
+    pub line_search_shrink: f64,
+    /// Normalise advantages to zero mean, unit variance per batch.
+    pub normalize_advantage: bool,
+    /// Adam learning rate of the value network.
+    pub vf_lr: f32,
+    /// Epochs of value regression per update.
+    pub vf_epochs: usize,
+    /// Minibatch size of value regression.
+    pub vf_minibatch: usize,
+    /// Fraction of the batch used for Fisher-vector products (1.0: all; CleanRL/SB3 `sub_sampling_factor`).
+    pub fvp_subsample: f64,
+}
+
+/// Shared-memory transport (iceoryx2) settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransportConfig {
+    /// Most actors that may ever join this run (sizes the iceoryx2 services; fixed at creation).
+    pub max_actors: usize,
+    /// Actors publish a heartbeat this often (milliseconds).
+    pub heartbeat_ms: u64,
+    /// An actor silent for longer than this is treated as dead (milliseconds).
+    pub heartbeat_timeout_ms: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            task: "cartpole".into(),
+            algo: "trpo".into(),
+            seed: 0,
+            actors: 2,
+            run: RunConfig::default(),
+            actor: ActorConfig::default(),
+            policy: PolicyConfig::default(),
+            trpo: TrpoConfig::default(),
+            transport: TransportConfig::default(),
+        }
+    }
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            total_env_steps: 200_000,
+            eval_every_steps: 5_000,
+            eval_episodes: 20,
+            target_return: None,
+            final_eval_episodes: 100,
+        }
+    }
+}
+
+impl Default for ActorConfig {
+    fn default() -> Self {
+        Self {
+            envs_per_actor: 4,
+            fragment_steps: 256,
+            wait_for_weights: true,
+        }
+    }
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            value_hidden: vec![64, 64],
+            activation: crate::nn::Activation::Tanh,
+            log_std_init: 0.0,
+            normalize_obs: true,
+            obs_clip: 10.0,
+        }
+    }
+}
+
+impl Default for TrpoConfig {
+    fn default() -> Self {
+        Self {
+            batch_steps: 1024,
+            gamma: 0.99,
+            gae_lambda: 0.98,
+            max_kl: 0.01,
+            cg_iters: 15,
+            cg_damping: 0.1,
+            line_search_steps: 10,
+            line_search_shrink: 0.8,
+            normalize_advantage: true,
+            vf_lr: 1e-3,
+            vf_epochs: 10,
+            vf_minibatch: 128,
+            fvp_subsample: 1.0,
+        }
+    }
+}
+
+impl Default for TransportConfig {
+    fn default() -> Self {
+        Self {
+            max_actors: 16,
+            heartbeat_ms: 200,
+            heartbeat_timeout_ms: 5_000,
+        }
+    }
+}
+
+/// Tasks this build knows, with their learner-domain Gymnasium id.
+pub const TASKS: [(&str, &str); 3] = [
+    ("cartpole", "CartPole-v1"),
+    ("acrobot", "Acrobot-v1"),
+    ("pendulum", "Pendulum-v1"),
+];
+
+/// Algorithms this build knows.
+pub const ALGOS: [&str; 1] = ["trpo"];
+
+impl Config {
+    /// The defaults tuned for `task` (before any user file is applied).
+    pub fn for_task(task: &str) -> Result<Self, CommonError> {
+        let mut c = Config {
+            task: task.to_string(),
+            ..Config::default()
+        };
+        match task {
+            "cartpole" => {
+                c.trpo.batch_steps = 1024;
+                c.run.target_return = Some(475.0);
+            }
+            "acrobot" => {
+                c.trpo.batch_steps = 2048;
+                c.run.target_return = Some(-100.0);
+            }
+            "pendulum" => {
+                c.trpo.batch_steps = 2048;
+                c.trpo.gamma = 0.9;
+                c.trpo.gae_lambda = 0.95;
+                c.run.target_return = Some(-200.0);
+            }
+            other => return Err(unknown("task", other, &TASKS.map(|t| t.0))),
+        }
+        Ok(c)
+    }
+
+    /// Parses a TOML document on top of the task defaults. The task is read first (from the
+    /// document, else `default_task`) so that keys the user leaves out take that task's defaults.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        default_task: &str,
+    ) -> Result<Self, CommonError> {
+        let value: toml::Value = toml::from_str(text).map_err(|e| CommonError::Config {
+            origin: origin.to_string(),
+            msg: one_line(&e.to_string()),
+        })?;
+        let task = value
+            .get("task")
+            .and_then(|t| t.as_str())
+            .unwrap_or(default_task)
+            .to_string();
+        let mut base =
+            toml::Value::try_from(Config::for_task(&task)?).map_err(|e| CommonError::Config {
+                origin: origin.to_string(),
+                msg: e.to_string(),
+            })?;
+        merge(&mut base, value);
+        let cfg: Config = base
+            .try_into()
+            .map_err(|e: toml::de::Error| CommonError::Config {
+                origin: origin.to_string(),
+                msg: one_line(&e.to_string()),
+            })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and parses a config file.
+    pub fn load(path: &Path, default_task: &str) -> Result<Self, CommonError> {
+        let text = std::fs::read_to_string(path).map_err(|e| CommonError::Io {
+            path: path.display().to_string(),
+            msg: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string(), default_task)
+    }
+
+    /// The resolved config as TOML (what goes into the run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("config serialises")
+    }
+
+    /// Gymnasium id of the learner-domain environment.
+    pub fn env_id(&self) -> &'static str {
+        TASKS
+            .iter()
+            .find(|(t, _)| *t == self.task)
+            .map(|(_, id)| *id)
+            .expect("validated task")
+    }
+
+    /// Checks every value range; the error names the key.
+    pub fn validate(&self) -> Result<(), CommonError> {
+        if !TASKS.iter().any(|(t, _)| *t == self.task) {
+            return Err(unknown("task", &self.task, &TASKS.map(|t| t.0)));
+        }
+        if !ALGOS.contains(&self.algo.as_str()) {
+            return Err(unknown("algo", &self.algo, &ALGOS));
+        }
+        let bad = |key: &str, why: &str| {
+            Err(CommonError::Config {
+                origin: "config".into(),
+                msg: format!("`{key}` {why}"),
+            })
+        };
+        if self.actors == 0 {
+            return bad("actors", "must be at least 1");
+        }
+        if self.actors > self.transport.max_actors {
+            return bad(
+                "actors",
+                &format!(
+                    "is {} but transport.max_actors is {}",
+                    self.actors, self.transport.max_actors
+                ),
+            );
+        }
+        if self.actor.envs_per_actor == 0 {
+            return bad("actor.envs_per_actor", "must be at least 1");
+        }
+        if self.actor.fragment_steps == 0 {
+            return bad("actor.fragment_steps", "must be at least 1");
+        }
+        if self.trpo.batch_steps == 0 {
+            return bad("trpo.batch_steps", "must be at least 1");
+        }
+        if !(0.0..=1.0).contains(&self.trpo.gamma) {
+            return bad("trpo.gamma", "must lie in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.trpo.gae_lambda) {
+            return bad("trpo.gae_lambda", "must lie in [0, 1]");
+        }
+        if self.trpo.max_kl <= 0.0 || !self.trpo.max_kl.is_finite() {
+            return bad("trpo.max_kl", "must be positive");
+        }
+        if self.trpo.cg_iters == 0 {
+            return bad("trpo.cg_iters", "must be at least 1");
+        }
+        if !(self.trpo.line_search_shrink > 0.0 && self.trpo.line_search_shrink < 1.0) {
+            return bad("trpo.line_search_shrink", "must lie in (0, 1)");
+        }
+        if !(self.trpo.fvp_subsample > 0.0 && self.trpo.fvp_subsample <= 1.0) {
+            return bad("trpo.fvp_subsample", "must lie in (0, 1]");
+        }
+        if self.trpo.vf_minibatch == 0 {
+            return bad("trpo.vf_minibatch", "must be at least 1");
+        }
+        if self.policy.hidden.is_empty() || self.policy.hidden.contains(&0) {
+            return bad("policy.hidden", "must list at least one non-zero width");
+        }
+        if self.policy.value_hidden.is_empty() || self.policy.value_hidden.contains(&0) {
+            return bad(
+                "policy.value_hidden",
+                "must list at least one non-zero width",
+            );
+        }
+        if self.transport.max_actors == 0 || self.transport.max_actors > 256 {
+            return bad("transport.max_actors", "must lie in 1..=256");
+        }
+        if self.transport.heartbeat_ms == 0
+            || self.transport.heartbeat_timeout_ms <= self.transport.heartbeat_ms
+        {
+            return bad(
+                "transport.heartbeat_timeout_ms",
+                "must exceed transport.heartbeat_ms (> 0)",
+            );
+        }
+        if self.run.final_eval_episodes == 0 {
+            return bad("run.final_eval_episodes", "must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+fn unknown(key: &str, got: &str, expected: &[&str]) -> CommonError {
+    CommonError::Config {
+        origin: "config".into(),
+        msg: format!(
+            "unknown {key} '{got}' (expected one of: {})",
+            expected.join(", ")
+        ),
+    }
+}
+
+/// Recursive table merge: keys of `over` replace those of `base`; tables merge key by key.
+fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) if slot.is_table() && v.is_table() => merge(slot, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+/// toml errors span several lines (with a source excerpt); keep the message on one line.
+fn one_line(s: &str) -> String {
+    s.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('|') && !l.chars().all(|c| c == '^'))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_for_every_task() {
+        for (t, _) in TASKS {
+            Config::for_task(t).unwrap().validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = Config::from_toml_str("[trpo]\nmax_kll = 0.1\n", "x.toml", "cartpole").unwrap_err();
+        let s = e.to_string();
+        assert!(s.contains("max_kll"), "{s}");
+        assert!(!s.contains('\n'), "{s}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = Config::from_toml_str("seed = \"zero\"\n", "x.toml", "cartpole").unwrap_err();
+        assert!(e.to_string().contains("seed"), "{e}");
+    }
+
+    #[test]
+    fn user_values_override_task_defaults() {
+        let c = Config::from_toml_str(
+            "task = \"pendulum\"\n[trpo]\nmax_kl = 0.02\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap();
+        assert_eq!(c.task, "pendulum");
+        assert_eq!(c.trpo.max_kl, 0.02);
+        assert_eq!(c.trpo.gamma, 0.9, "pendulum default kept");
+    }
+
+    #[test]
+    fn out_of_range_is_named() {
+        let e = Config::from_toml_str("actors = 0\n", "x", "cartpole").unwrap_err();
+        assert!(e.to_string().contains("actors"), "{e}");
+        let e = Config::from_toml_str("task = \"walker\"\n", "x", "cartpole").unwrap_err();
+        assert!(e.to_string().contains("walker"), "{e}");
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let c = Config::for_task("acrobot").unwrap();
+        let back = Config::from_toml_str(&c.to_toml(), "x", "cartpole").unwrap();
+        assert_eq!(c, back);
+    }
+}

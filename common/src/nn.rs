@@ -1,0 +1,1175 @@
+//! Run-time-width multilayer perceptrons on top of dfdx, with exact reverse- and
+//! forward-mode derivatives, Adam, and a few flat-vector helpers.
+//!
+//! This is the only module of the project that names dfdx types; everything it
+//! exposes speaks `&[f32]` / `Vec<f32>` (row-major, batch-major), so the rest of
+//! the code base never depends on dfdx directly.
+//!
+//! # Why run-time widths
+//! dfdx 0.13's `nn` layers (`Linear<I, O>` and friends) are sized at compile time,
+//! but our layer widths come from configuration files. Its tensors, however, accept
+//! `usize` dimensions, so an [`Mlp`] is a list of `(usize, usize)` weight and
+//! `(usize,)` bias tensors on [`dfdx::tensor::Cpu`]; the matrix products go through
+//! dfdx's `gemm` kernels.
+//!
+//! # Derivatives
+//! * [`Mlp::vjp`] (reverse mode) uses dfdx's tape: the input is traced, the forward
+//!   pass records its backward closures, and `sum(out ⊙ grad_out).backward()` yields
+//!   `dL/dθ` and `dL/dx` in one sweep.
+//! * [`Mlp::jvp`] (forward mode) does not exist in dfdx (nor do second-order
+//!   gradients), so it is written by hand with dfdx ops: for each layer
+//!   `z = h Wᵀ + b`, `dz = h dWᵀ + dh Wᵀ + db`, `h' = act(z)`, `dh' = act'(z) ⊙ dz`
+//!   (relu: step function; tanh: `4 s (1 − s)`, see below). Together the two give
+//!   exact Fisher-vector products `Jᵀ M J t` for TRPO without finite differences.
+//!
+//! # Flat parameter order
+//! [`Mlp::params`], [`Mlp::set_params`], `grad_params` of [`Mlp::vjp`] and the
+//! tangent of [`Mlp::jvp`] all share one layout, layer by layer:
+//! `W0, b0, W1, b1, …`, where each `Wi` is row-major `[out, in]` (the
+//! `torch.nn.Linear` convention, so `W[o][i]` is at `o * in + i`) and `bi` has
+//! `out` entries.
+//!
+//! # Threads
+//! dfdx's CPU matmul asks rayon for `rayon::current_num_threads()` and hands that
+//! to `gemm`, which splits large products (about 600k multiply-adds and up) over
+//! the *global* rayon pool; the first matmul initialises that pool with one thread
+//! per core if nobody did before. Call [`pin_threads`] once at process start to
+//! choose the size instead (e.g. 1 in actor processes, so many actors do not
+//! oversubscribe the machine). Inside a custom rayon pool, that pool's size is
+//! used.
+//!
+//! Each [`Mlp`] owns its own dfdx devices; cloning an `Mlp` gives the clone fresh
+//! devices and a private copy of the weights, so clones used on different threads
+//! share no locks. An `Mlp` is `Send + Sync`.
+//!
+//! # Performance notes (dfdx 0.13 on the CPU)
+//! * Weights are stored transposed (`[in, out]`, contiguous) so that `h · Wᵀ` is a
+//!   plain row-major product; a strided `Wᵀ` view is ~2.5× slower at batch 1.
+//! * Hidden `tanh` is computed as `2 σ(2z) − 1`: dfdx's `tanh` calls libm's
+//!   `tanhf` (~16 ns/element here) while `σ` uses `expf` (~3 ns). The result is
+//!   within ~1e-7 (absolute) of `tanh`, and both modes differentiate this very
+//!   composite, so `jvp` and `vjp` stay exact adjoints.
+//! * Large calls (`batch × widest layer >= 16384`) run on a second device with
+//!   dfdx's allocation cache on; otherwise every large intermediate is a fresh
+//!   `mmap` that page-faults on first touch (≈2× slower forward at batch 2048).
+//!   The cache holds about one call's working set, and is emptied whenever the
+//!   batch size changes, or by [`Mlp::release_buffers`].
+//! * Small calls stay on an uncached device: `malloc` beats the cache's locks.
+//! * Broadcast bias adds use dfdx's strided iterator (~1 ns/element), which is a
+//!   good share of a large forward pass; there is no fused `addmm` in dfdx.
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use dfdx::shapes::{Axes2, Axis, HasShape, Rank0, Shape};
+use dfdx::tensor::{Cache, Cpu, NoneTape, OwnedTape, Tape, Tensor, Trace, ZerosTensor};
+use dfdx::tensor_ops::{Backward, BroadcastTo, PermuteTo, SumTo, TryMatMul};
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// A matrix on dfdx's CPU device.
+type Mat<T = NoneTape> = Tensor<(usize, usize), f32, Cpu, T>;
+/// A vector on dfdx's CPU device.
+type Vector = Tensor<(usize,), f32, Cpu>;
+
+/// Calls whose widest activation (`batch × max width`) has at least this many
+/// elements run on the caching work device (see [`Mlp`]'s field docs).
+const CACHE_MIN_ELEMS: usize = 16 * 1024;
+
+/// Hidden-layer nonlinearity of an [`Mlp`] (the output layer is always linear).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// Hyperbolic tangent.
+    Tanh,
+    /// Rectified linear unit, `max(x, 0)` (derivative taken as 0 at 0).
+    Relu,
+}
+
+/// Errors of the network API (all about inconsistent lengths).
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum NnError {
+    /// A flat parameter-space vector has the wrong length.
+    #[error("parameter vector has {got} entries, the network has {expected}")]
+    ParamLen {
+        /// Number of parameters of the network.
+        expected: usize,
+        /// Length that was passed.
+        got: usize,
+    },
+    /// An input buffer does not hold `batch × in_dim` values.
+    #[error("input has {got} values, expected batch × in_dim = {expected}")]
+    InputLen {
+        /// `batch * in_dim`.
+        expected: usize,
+        /// Length that was passed.
+        got: usize,
+    },
+    /// An output-space buffer (e.g. `grad_out`) does not hold `batch × out_dim` values.
+    #[error("output-space buffer has {got} values, expected batch × out_dim = {expected}")]
+    OutputLen {
+        /// `batch * out_dim`.
+        expected: usize,
+        /// Length that was passed.
+        got: usize,
+    },
+    /// Layer sizes are unusable (fewer than two entries, or a zero width).
+    #[error(
+        "layer sizes {0:?} invalid: need [in, hidden.., out] with at least two nonzero entries"
+    )]
+    Sizes(Vec<usize>),
+}
+
+/// Unwraps a length check with a readable panic message.
+#[track_caller]
+fn expect_ok(r: Result<(), NnError>, what: &str) {
+    if let Err(e) = r {
+        panic!("Mlp::{what}: {e}");
+    }
+}
+
+/// One affine layer. The weight is stored *transposed*, `wt = Wᵀ` as a contiguous
+/// `[in, out]` matrix, so `h · wt` is a plain row-major product (2.5× faster than
+/// a strided `Wᵀ` view at batch 1, where gemm takes its gemv path); the flat API
+/// still uses torch's `[out, in]`.
+struct Layer {
+    wt: Mat,
+    b: Vector,
+}
+
+/// Fully connected network, `sizes = [in, h1, ..., out]`, hidden activation
+/// everywhere but the output (linear).
+///
+/// Weights live in dfdx tensors; all methods take and return flat `f32` slices.
+/// See the [module docs](self) for the flat parameter order.
+pub struct Mlp {
+    /// Holds the weights; also runs small calls. Its allocation cache is off:
+    /// small buffers are cheap to `malloc`, and the cache's locks are not.
+    dev: Cpu,
+    /// Runs large calls, with dfdx's allocation cache on: without it every large
+    /// intermediate is a fresh `mmap` and costs a page fault per 4 KiB on first
+    /// touch (≈2× slower forward at batch 2048).
+    work: Cpu,
+    /// Batch size of the last call on `work`; the cache is emptied when it
+    /// changes, so buffers of stale sizes do not pile up.
+    work_batch: AtomicUsize,
+    sizes: Vec<usize>,
+    hidden: Activation,
+    layers: Vec<Layer>,
+}
+
+impl Clone for Mlp {
+    /// Deep copy onto fresh dfdx devices (no shared allocation cache or locks).
+    fn clone(&self) -> Self {
+        Self::from_params(&self.sizes, self.hidden, &self.params()).expect("valid network")
+    }
+}
+
+impl std::fmt::Debug for Mlp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mlp")
+            .field("sizes", &self.sizes)
+            .field("hidden", &self.hidden)
+            .field("num_params", &self.num_params())
+            .finish()
+    }
+}
+
+/// Result of [`Mlp::vjp`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vjp {
+    /// Network output, `batch × out_dim` row-major.
+    pub out: Vec<f32>,
+    /// `dL/dθ`, flat, in the order of [`Mlp::params`].
+    pub grad_params: Vec<f32>,
+    /// `dL/dx`, `batch × in_dim` row-major.
+    pub grad_input: Vec<f32>,
+}
+
+fn check_sizes(sizes: &[usize]) -> Result<(), NnError> {
+    if sizes.len() < 2 || sizes.contains(&0) {
+        return Err(NnError::Sizes(sizes.to_vec()));
+    }
+    Ok(())
+}
+
+fn count_params(sizes: &[usize]) -> usize {
+    sizes.windows(2).map(|p| p[1] * p[0] + p[1]).sum()
+}
+
+/// `dst[c * rows + r] = src[r * cols + c]` for a `rows × cols` row-major `src`.
+fn transpose_into(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    debug_assert!(src.len() == rows * cols && dst.len() == rows * cols);
+    for (r, row) in src.chunks_exact(cols).enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            dst[c * rows + r] = v;
+        }
+    }
+}
+
+impl Mlp {
+    /// Orthogonal init (like SB3/CleanRL: gain sqrt(2) on hidden layers, `out_gain`
+    /// on the last), zero biases.
+    ///
+    /// Each weight `[out, in]` gets orthonormal rows (if `out <= in`) or columns
+    /// (otherwise), scaled by the gain, as `torch.nn.init.orthogonal_` does.
+    ///
+    /// # Panics
+    /// If `sizes` has fewer than two entries or a zero width.
+    pub fn new(sizes: &[usize], hidden: Activation, out_gain: f32, rng: &mut impl Rng) -> Self {
+        expect_ok(check_sizes(sizes), "new");
+        let n = sizes.len() - 1;
+        let mut flat = Vec::with_capacity(count_params(sizes));
+        for (i, pair) in sizes.windows(2).enumerate() {
+            let (fan_in, fan_out) = (pair[0], pair[1]);
+            let gain = if i + 1 == n {
+                out_gain
+            } else {
+                std::f32::consts::SQRT_2
+            };
+            flat.extend(orthogonal(fan_out, fan_in, gain, rng));
+            flat.extend(std::iter::repeat_n(0.0, fan_out));
+        }
+        Self::from_params(sizes, hidden, &flat).expect("sizes checked above")
+    }
+
+    /// Builds a network with the given flat parameters (order of [`Mlp::params`]).
+    pub fn from_params(sizes: &[usize], hidden: Activation, flat: &[f32]) -> Result<Self, NnError> {
+        check_sizes(sizes)?;
+        let dev = Cpu::default();
+        let layers = sizes
+            .windows(2)
+            .map(|p| {
+                let (i, o) = (p[0], p[1]);
+                Layer {
+                    wt: dev.zeros_like(&(i, o)),
+                    b: dev.zeros_like(&(o,)),
+                }
+            })
+            .collect();
+        let work = Cpu::default();
+        work.enable_cache();
+        let mut net = Self {
+            dev,
+            work,
+            work_batch: AtomicUsize::new(0),
+            sizes: sizes.to_vec(),
+            hidden,
+            layers,
+        };
+        net.set_params(flat)?;
+        Ok(net)
+    }
+
+    /// Layer widths `[in, h1, ..., out]`.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+
+    /// Hidden-layer activation.
+    pub fn activation(&self) -> Activation {
+        self.hidden
+    }
+
+    /// Total number of weights and biases.
+    pub fn num_params(&self) -> usize {
+        count_params(&self.sizes)
+    }
+
+    /// Flat parameters, layer by layer: W0 (row-major [out, in], torch nn.Linear
+    /// convention), b0, W1, b1, ...
+    pub fn params(&self) -> Vec<f32> {
+        let mut flat = vec![0.0; self.num_params()];
+        let mut off = 0;
+        let mut buf = Vec::new();
+        for l in &self.layers {
+            let (i, o) = *l.wt.shape();
+            buf.resize(i * o, 0.0);
+            l.wt.copy_into(&mut buf);
+            transpose_into(&buf, i, o, &mut flat[off..off + o * i]);
+            off += o * i;
+            l.b.copy_into(&mut flat[off..off + o]);
+            off += o;
+        }
+        flat
+    }
+
+    /// Overwrites all parameters from a flat vector in the order of [`Mlp::params`].
+    /// On error nothing is modified.
+    pub fn set_params(&mut self, flat: &[f32]) -> Result<(), NnError> {
+        self.check_params(flat)?;
+        let mut off = 0;
+        let mut buf = Vec::new();
+        for l in &mut self.layers {
+            let (i, o) = *l.wt.shape();
+            buf.resize(i * o, 0.0);
+            transpose_into(&flat[off..off + o * i], o, i, &mut buf);
+            l.wt.copy_from(&buf);
+            off += o * i;
+            l.b.copy_from(&flat[off..off + o]);
+            off += o;
+        }
+        Ok(())
+    }
+
+    /// Checks that `flat` is a parameter-space vector of this network.
+    pub fn check_params(&self, flat: &[f32]) -> Result<(), NnError> {
+        let expected = self.num_params();
+        if flat.len() != expected {
+            return Err(NnError::ParamLen {
+                expected,
+                got: flat.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks that `x` holds `batch × in_dim` values.
+    pub fn check_input(&self, x: &[f32], batch: usize) -> Result<(), NnError> {
+        let expected = batch * self.in_dim();
+        if x.len() != expected {
+            return Err(NnError::InputLen {
+                expected,
+                got: x.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks that `y` holds `batch × out_dim` values.
+    pub fn check_output(&self, y: &[f32], batch: usize) -> Result<(), NnError> {
+        let expected = batch * self.out_dim();
+        if y.len() != expected {
+            return Err(NnError::OutputLen {
+                expected,
+                got: y.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// `x` is `batch × in_dim` row-major; returns `batch × out_dim`.
+    ///
+    /// # Panics
+    /// If `x.len() != batch * in_dim` (see [`Mlp::check_input`]).
+    pub fn forward(&self, x: &[f32], batch: usize) -> Vec<f32> {
+        expect_ok(self.check_input(x, batch), "forward");
+        let dev = self.device_for(batch);
+        let out = self.run(upload(dev, x, (batch, self.in_dim())));
+        to_vec(&out)
+    }
+
+    /// Reverse mode: given dL/d(out) (`batch × out_dim`), returns the output, dL/dθ
+    /// (flat, same order as params) and dL/dx.
+    ///
+    /// # Panics
+    /// If `x` or `grad_out` do not match `batch` (see [`Mlp::check_input`],
+    /// [`Mlp::check_output`]).
+    pub fn vjp(&self, x: &[f32], batch: usize, grad_out: &[f32]) -> Vjp {
+        expect_ok(self.check_input(x, batch), "vjp");
+        expect_ok(self.check_output(grad_out, batch), "vjp");
+        let dev = self.device_for(batch);
+        let x = upload(dev, x, (batch, self.in_dim()));
+        // Tracing x records every op; dfdx computes gradients for all operands of
+        // recorded ops, so the (untraced) weights get theirs too.
+        let out = self.run(x.clone().leaky_traced());
+        let out_vec = to_vec(&out);
+        let seed = upload(dev, grad_out, (batch, self.out_dim()));
+        // L = sum(out ⊙ grad_out), so dL/d(out) = grad_out.
+        let loss: Tensor<Rank0, f32, Cpu, OwnedTape<f32, Cpu>> = (out * seed).sum();
+        let grads = loss.backward();
+
+        let mut grad_params = vec![0.0; self.num_params()];
+        let mut off = 0;
+        let mut buf = Vec::new();
+        for l in &self.layers {
+            let (i, o) = *l.wt.shape();
+            buf.resize(i * o, 0.0);
+            grads.get(&l.wt).copy_into(&mut buf);
+            transpose_into(&buf, i, o, &mut grad_params[off..off + o * i]);
+            off += o * i;
+            grads.get(&l.b).copy_into(&mut grad_params[off..off + o]);
+            off += o;
+        }
+        Vjp {
+            out: out_vec,
+            grad_params,
+            grad_input: to_vec(&grads.get(&x)),
+        }
+    }
+
+    /// Forward mode: returns (out, J·t) where J = d out / d θ and `tangent` is a
+    /// flat parameter-space vector (num_params). Both are `batch × out_dim`.
+    ///
+    /// # Panics
+    /// If `x` does not match `batch` or `tangent.len() != num_params`.
+    pub fn jvp(&self, x: &[f32], batch: usize, tangent: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        expect_ok(self.check_input(x, batch), "jvp");
+        expect_ok(self.check_params(tangent), "jvp");
+        let dev = self.device_for(batch);
+        let last = self.layers.len() - 1;
+        let mut h = upload(dev, x, (batch, self.in_dim()));
+        // Tangent of the current activations; `None` is the zero tangent of x.
+        let mut dh: Option<Mat> = None;
+        let mut off = 0;
+        for (k, l) in self.layers.iter().enumerate() {
+            let (i, o) = *l.wt.shape();
+            // dW is [out, in] in the flat layout; use it through a transposed view.
+            let dwt = upload(dev, &tangent[off..off + o * i], (o, i))
+                .permute::<(usize, usize), Axes2<1, 0>>();
+            off += o * i;
+            let db = upload(dev, &tangent[off..off + o], (o,));
+            off += o;
+
+            // z = h W^T + b;  dz = h dW^T + dh W^T + db
+            let z = affine(h.clone(), l.wt.clone(), &l.b);
+            let mut dz = affine(h, dwt, &db);
+            if let Some(dh) = dh {
+                dz = dz + dh.matmul(l.wt.clone());
+            }
+            if k == last {
+                h = z;
+                dh = Some(dz);
+                continue;
+            }
+            match self.hidden {
+                Activation::Tanh => {
+                    // tanh(z) = 2 s - 1 with s = σ(2z), so tanh'(z) = 4 s (1 - s):
+                    // the very expression the tape uses in `vjp` (rather than the
+                    // equal 1 - tanh², which rounds differently), so that jvp and
+                    // vjp stay adjoint to f32 precision.
+                    let s = (z * 2.0).sigmoid();
+                    let d = s.clone() * (s.clone().negate() + 1.0) * 4.0;
+                    dh = Some(dz * d);
+                    h = s * 2.0 - 1.0;
+                }
+                Activation::Relu => {
+                    // relu'(z) = [z > 0] = clamp(z * f32::MAX, 0, 1): exact for
+                    // every normal z (z * MAX >= 4 or overflows to inf), only
+                    // subnormal z > 0 would get a fractional slope. dfdx's
+                    // `gt` + `choose` do the same at ~4x the cost (strided
+                    // iterators over four tensors).
+                    let step = (z.clone() * f32::MAX).clamp(0.0, 1.0);
+                    dh = Some(dz * step);
+                    h = z.relu();
+                }
+            }
+        }
+        let dh = dh.expect("an Mlp has at least one layer");
+        (to_vec(&h), to_vec(&dh))
+    }
+
+    /// Frees the buffers that large calls keep for reuse (about one working set
+    /// of the last large batch size). Never needed for correctness.
+    pub fn release_buffers(&self) {
+        self.work.empty_cache();
+    }
+
+    /// The device a call with this batch size runs on (see the fields' docs).
+    fn device_for(&self, batch: usize) -> &Cpu {
+        let widest = self.sizes.iter().copied().max().unwrap_or(0);
+        if batch.saturating_mul(widest) < CACHE_MIN_ELEMS {
+            return &self.dev;
+        }
+        if self.work_batch.swap(batch, Ordering::Relaxed) != batch {
+            self.work.empty_cache();
+        }
+        &self.work
+    }
+
+    /// The forward pass, generic over the tape so `forward` and `vjp` share it.
+    fn run<T: Tape<f32, Cpu>>(&self, x: Mat<T>) -> Mat<T> {
+        let last = self.layers.len() - 1;
+        let mut h = x;
+        for (k, l) in self.layers.iter().enumerate() {
+            let z = affine(h, l.wt.clone(), &l.b);
+            h = if k == last {
+                z
+            } else {
+                match self.hidden {
+                    Activation::Tanh => tanh(z),
+                    Activation::Relu => z.relu(),
+                }
+            };
+        }
+        h
+    }
+}
+
+/// A tensor of the given shape on `dev` holding a copy of `data`. Allocating
+/// through the device (rather than wrapping `data.to_vec()`) lets a caching
+/// device reuse the buffer; a wrapped `Vec` would be *added* to the cache when
+/// dropped, and the cache would grow by one buffer per call.
+fn upload<S: Shape>(dev: &Cpu, data: &[f32], shape: S) -> Tensor<S, f32, Cpu> {
+    let mut t = dev.zeros_like(&shape);
+    t.copy_from(data);
+    t
+}
+
+/// `h · wt + b` with `b` broadcast over the batch (a zero-copy view).
+fn affine<T: Tape<f32, Cpu>>(h: Mat<T>, wt: Mat, b: &Vector) -> Mat<T> {
+    let shape = (h.shape().0, wt.shape().1);
+    h.matmul(wt) + b.clone().broadcast_like::<_, Axis<0>>(&shape)
+}
+
+/// `tanh(z) = 2 σ(2z) − 1`. dfdx's own `tanh` calls libm's `tanhf`, which costs
+/// about 16 ns per element here, against 3 ns for this form (exact to ~1e-7
+/// absolute; the tape differentiates the composite exactly).
+fn tanh<T: Tape<f32, Cpu>>(z: Mat<T>) -> Mat<T> {
+    (z * 2.0).sigmoid() * 2.0 - 1.0
+}
+
+/// Copies a contiguous matrix out (memcpy, unlike dfdx's element-wise `as_vec`).
+fn to_vec<T>(t: &Mat<T>) -> Vec<f32> {
+    let mut v = vec![0.0; t.shape().0 * t.shape().1];
+    t.copy_into(&mut v);
+    v
+}
+
+/// A `rows × cols` row-major matrix with orthonormal rows (rows <= cols) or
+/// columns (rows > cols), times `gain`: the QR factor of a Gaussian matrix with
+/// the signs fixed so that `R` has a positive diagonal (as torch does).
+fn orthogonal(rows: usize, cols: usize, gain: f32, rng: &mut impl Rng) -> Vec<f32> {
+    // Orthonormalise the `k` shorter vectors of length `n` (k <= n).
+    let (k, n) = if rows <= cols {
+        (rows, cols)
+    } else {
+        (cols, rows)
+    };
+    let mut q: Vec<Vec<f64>> = (0..k)
+        .map(|_| {
+            (0..n)
+                .map(|_| rng.sample::<f64, _>(StandardNormal))
+                .collect()
+        })
+        .collect();
+    // Modified Gram–Schmidt, run twice ("twice is enough") for orthogonality to
+    // working precision. Gram–Schmidt yields R with a positive diagonal, which is
+    // exactly torch's sign correction `q *= sign(diag(r))`.
+    for j in 0..k {
+        for _ in 0..2 {
+            for p in 0..j {
+                let (done, rest) = q.split_at_mut(j);
+                let r: f64 = done[p].iter().zip(&rest[0]).map(|(a, b)| a * b).sum();
+                for (x, y) in rest[0].iter_mut().zip(&done[p]) {
+                    *x -= r * y;
+                }
+            }
+        }
+        let norm = q[j].iter().map(|x| x * x).sum::<f64>().sqrt();
+        for x in &mut q[j] {
+            *x /= norm;
+        }
+    }
+    let g = f64::from(gain);
+    let mut out = vec![0.0f32; rows * cols];
+    for (a, v) in q.iter().enumerate() {
+        for (b, x) in v.iter().enumerate() {
+            // rows <= cols: vector `a` is row `a`; otherwise it is column `a`.
+            let idx = if rows <= cols {
+                a * cols + b
+            } else {
+                b * cols + a
+            };
+            out[idx] = (g * x) as f32;
+        }
+    }
+    out
+}
+
+/// Adam on a flat parameter vector (serde so checkpoints can hold its moments and
+/// step count).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct Adam {
+    /// Learning rate.
+    pub lr: f32,
+    /// Decay of the first moment.
+    pub beta1: f32,
+    /// Decay of the second moment.
+    pub beta2: f32,
+    /// Denominator fuzz, added after the bias-corrected square root (torch).
+    pub eps: f32,
+    /// First-moment estimate, one per parameter.
+    pub m: Vec<f32>,
+    /// Second-moment estimate, one per parameter.
+    pub v: Vec<f32>,
+    /// Number of steps taken.
+    pub t: u64,
+}
+
+impl Adam {
+    /// Zero moments; beta1 0.9, beta2 0.999, eps 1e-8 (torch defaults).
+    pub fn new(num_params: usize, lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            m: vec![0.0; num_params],
+            v: vec![0.0; num_params],
+            t: 0,
+        }
+    }
+
+    /// params -= lr * m_hat / (sqrt(v_hat) + eps), torch semantics (bias correction).
+    ///
+    /// # Panics
+    /// If `params`, `grads` and the moment vectors differ in length.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        assert!(
+            params.len() == self.m.len() && grads.len() == self.m.len(),
+            "Adam::step: params ({}) and grads ({}) must both have {} entries",
+            params.len(),
+            grads.len(),
+            self.m.len()
+        );
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let (b1, b2) = (self.beta1, self.beta2);
+        let bc1 = 1.0 - f64::from(b1).powi(t);
+        let bc2_sqrt = (1.0 - f64::from(b2).powi(t)).sqrt();
+        let step_size = (f64::from(self.lr) / bc1) as f32;
+        let inv_bc2_sqrt = (1.0 / bc2_sqrt) as f32;
+        let eps = self.eps;
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= step_size * *m / (v.sqrt() * inv_bc2_sqrt + eps);
+        }
+    }
+}
+
+/// Pins rayon's global pool (used by dfdx/gemm matmul) to `n` threads; call once
+/// per process at start. Idempotent (ignores "already initialised"), so only the
+/// first call, made before any matmul, has an effect. `n = 0` counts as 1.
+pub fn pin_threads(n: usize) {
+    // Fails only if the global pool exists already, which is fine to ignore.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(n.max(1))
+        .build_global();
+}
+
+/// Dot product with f64 accumulation.
+///
+/// # Panics
+/// If the lengths differ.
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "dot: length mismatch");
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| f64::from(x) * f64::from(y))
+        .sum::<f64>() as f32
+}
+
+/// Euclidean norm with f64 accumulation.
+pub fn l2_norm(a: &[f32]) -> f32 {
+    a.iter()
+        .map(|&x| f64::from(x) * f64::from(x))
+        .sum::<f64>()
+        .sqrt() as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+
+    fn randn(n: usize, scale: f32, rng: &mut StdRng) -> Vec<f32> {
+        (0..n)
+            .map(|_| scale * rng.sample::<f32, _>(StandardNormal))
+            .collect()
+    }
+
+    /// Naive f64 reference forward pass from flat parameters.
+    fn ref_forward(
+        sizes: &[usize],
+        act: Activation,
+        p: &[f64],
+        x: &[f64],
+        batch: usize,
+    ) -> Vec<f64> {
+        let n = sizes.len() - 1;
+        let mut h = x.to_vec();
+        let mut off = 0;
+        for k in 0..n {
+            let (i, o) = (sizes[k], sizes[k + 1]);
+            let (w, b) = (&p[off..off + o * i], &p[off + o * i..off + o * i + o]);
+            off += o * i + o;
+            let mut z = vec![0.0; batch * o];
+            for r in 0..batch {
+                for c in 0..o {
+                    let mut s = b[c];
+                    for j in 0..i {
+                        s += w[c * i + j] * h[r * i + j];
+                    }
+                    z[r * o + c] = if k + 1 == n {
+                        s
+                    } else {
+                        match act {
+                            Activation::Tanh => s.tanh(),
+                            Activation::Relu => s.max(0.0),
+                        }
+                    };
+                }
+            }
+            h = z;
+        }
+        h
+    }
+
+    fn to64(v: &[f32]) -> Vec<f64> {
+        v.iter().map(|&x| f64::from(x)).collect()
+    }
+
+    /// Max |a - b| / (1 + max |b|): an error relative to the scale of `b`.
+    fn scaled_err(a: &[f32], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        let scale = 1.0 + b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |m, (&x, &y)| m.max((f64::from(x) - y).abs()))
+            / scale
+    }
+
+    struct Case {
+        sizes: Vec<usize>,
+        act: Activation,
+        batch: usize,
+    }
+
+    fn cases() -> Vec<Case> {
+        let c = |sizes: &[usize], act, batch| Case {
+            sizes: sizes.to_vec(),
+            act,
+            batch,
+        };
+        vec![
+            c(&[3, 5, 2], Activation::Tanh, 1),
+            c(&[4, 8, 6, 3], Activation::Relu, 3),
+            c(&[2, 7, 5, 4, 1], Activation::Tanh, 4),
+            c(&[6, 3, 4], Activation::Relu, 2),
+            c(&[5, 4], Activation::Tanh, 3),
+            c(&[4, 64, 64, 2], Activation::Tanh, 5),
+        ]
+    }
+
+    /// A network with random (not just orthogonal/zero) parameters.
+    fn random_net(case: &Case, rng: &mut StdRng) -> Mlp {
+        let mut net = Mlp::new(&case.sizes, case.act, 1.0, rng);
+        let p = randn(net.num_params(), 0.5, rng);
+        net.set_params(&p).unwrap();
+        net
+    }
+
+    const H: f64 = 1e-6;
+
+    #[test]
+    fn forward_matches_reference() {
+        let mut rng = StdRng::seed_from_u64(1);
+        for case in cases() {
+            let net = random_net(&case, &mut rng);
+            let x = randn(case.batch * net.in_dim(), 1.0, &mut rng);
+            let y = net.forward(&x, case.batch);
+            let r = ref_forward(
+                &case.sizes,
+                case.act,
+                &to64(&net.params()),
+                &to64(&x),
+                case.batch,
+            );
+            let err = scaled_err(&y, &r);
+            assert!(err < 1e-5, "{:?}: forward error {err:e}", case.sizes);
+        }
+    }
+
+    #[test]
+    fn vjp_matches_finite_differences() {
+        let mut rng = StdRng::seed_from_u64(2);
+        for case in cases() {
+            let net = random_net(&case, &mut rng);
+            let b = case.batch;
+            let x = randn(b * net.in_dim(), 1.0, &mut rng);
+            let u = randn(b * net.out_dim(), 1.0, &mut rng);
+            let vjp = net.vjp(&x, b, &u);
+            assert_eq!(vjp.out, net.forward(&x, b));
+
+            let (p, x64, u64_) = (to64(&net.params()), to64(&x), to64(&u));
+            let loss = |p: &[f64], x: &[f64]| -> f64 {
+                let y = ref_forward(&case.sizes, case.act, p, x, b);
+                y.iter().zip(&u64_).map(|(a, c)| a * c).sum()
+            };
+            let fd_p: Vec<f64> = (0..p.len())
+                .map(|j| {
+                    let (mut hi, mut lo) = (p.clone(), p.clone());
+                    hi[j] += H;
+                    lo[j] -= H;
+                    (loss(&hi, &x64) - loss(&lo, &x64)) / (2.0 * H)
+                })
+                .collect();
+            let fd_x: Vec<f64> = (0..x64.len())
+                .map(|j| {
+                    let (mut hi, mut lo) = (x64.clone(), x64.clone());
+                    hi[j] += H;
+                    lo[j] -= H;
+                    (loss(&p, &hi) - loss(&p, &lo)) / (2.0 * H)
+                })
+                .collect();
+            let ep = scaled_err(&vjp.grad_params, &fd_p);
+            let ex = scaled_err(&vjp.grad_input, &fd_x);
+            eprintln!(
+                "vjp {:?} {:?} batch {b}: params {ep:.2e}, input {ex:.2e}",
+                case.sizes, case.act
+            );
+            assert!(
+                ep < 2e-5 && ex < 2e-5,
+                "{:?}: vjp errors {ep:e} {ex:e}",
+                case.sizes
+            );
+        }
+    }
+
+    #[test]
+    fn jvp_matches_finite_differences_and_vjp() {
+        let mut rng = StdRng::seed_from_u64(3);
+        for case in cases() {
+            let net = random_net(&case, &mut rng);
+            let b = case.batch;
+            let x = randn(b * net.in_dim(), 1.0, &mut rng);
+            let t = randn(net.num_params(), 1.0, &mut rng);
+            let (out, jt) = net.jvp(&x, b, &t);
+            assert_eq!(out, net.forward(&x, b));
+
+            let (p, x64, t64) = (to64(&net.params()), to64(&x), to64(&t));
+            let shifted = |s: f64| -> Vec<f64> {
+                let q: Vec<f64> = p.iter().zip(&t64).map(|(a, d)| a + s * d).collect();
+                ref_forward(&case.sizes, case.act, &q, &x64, b)
+            };
+            let (hi, lo) = (shifted(H), shifted(-H));
+            let fd: Vec<f64> = hi
+                .iter()
+                .zip(&lo)
+                .map(|(a, c)| (a - c) / (2.0 * H))
+                .collect();
+            let e = scaled_err(&jt, &fd);
+
+            // <u, J t> == <J^T u, t>
+            let u = randn(b * net.out_dim(), 1.0, &mut rng);
+            let vjp = net.vjp(&x, b, &u);
+            let (lhs, rhs) = (dot(&u, &jt), dot(&vjp.grad_params, &t));
+            // Relative to the size of the terms (the sums cancel a lot).
+            let abs_dot =
+                |a: &[f32], c: &[f32]| -> f32 { a.iter().zip(c).map(|(x, y)| (x * y).abs()).sum() };
+            let scale = abs_dot(&u, &jt) + abs_dot(&vjp.grad_params, &t);
+            let ea = (lhs - rhs).abs() / scale;
+            eprintln!(
+                "jvp {:?} {:?} batch {b}: fd {e:.2e}, adjoint {ea:.2e}",
+                case.sizes, case.act
+            );
+            assert!(e < 2e-5, "{:?}: jvp error {e:e}", case.sizes);
+            assert!(
+                ea < 1e-6,
+                "{:?}: <u,Jt>={lhs} vs <J^T u,t>={rhs}",
+                case.sizes
+            );
+        }
+    }
+
+    /// Large batches run on the caching work device (and multi-threaded gemm);
+    /// they must agree with the same rows pushed through in small chunks.
+    #[test]
+    fn large_batches_match_small_chunks() {
+        let mut rng = StdRng::seed_from_u64(9);
+        for act in [Activation::Tanh, Activation::Relu] {
+            let case = Case {
+                sizes: vec![4, 64, 64, 2],
+                act,
+                batch: 0,
+            };
+            let net = random_net(&case, &mut rng);
+            let t = randn(net.num_params(), 1.0, &mut rng);
+            for b in [600, 601, 600] {
+                assert!(b * 64 >= CACHE_MIN_ELEMS);
+                let x = randn(b * 4, 1.0, &mut rng);
+                let u = randn(b * 2, 1.0, &mut rng);
+                let big = net.vjp(&x, b, &u);
+                let (big_out, big_jt) = net.jvp(&x, b, &t);
+                assert_eq!(net.forward(&x, b), big.out);
+                let (mut out, mut jt, mut gx) = (vec![], vec![], vec![]);
+                let mut gp = vec![0.0f64; net.num_params()];
+                for r0 in (0..b).step_by(50) {
+                    let n = 50.min(b - r0);
+                    let (xs, us) = (&x[r0 * 4..(r0 + n) * 4], &u[r0 * 2..(r0 + n) * 2]);
+                    let v = net.vjp(xs, n, us);
+                    out.extend(v.out);
+                    gx.extend(v.grad_input);
+                    gp.iter_mut()
+                        .zip(&v.grad_params)
+                        .for_each(|(a, &g)| *a += f64::from(g));
+                    jt.extend(net.jvp(xs, n, &t).1);
+                }
+                assert!(scaled_err(&big.out, &to64(&out)) < 1e-6);
+                assert!(scaled_err(&big_out, &to64(&out)) < 1e-6);
+                assert!(scaled_err(&big.grad_input, &to64(&gx)) < 1e-6);
+                assert!(scaled_err(&big.grad_params, &gp) < 1e-5);
+                assert!(scaled_err(&big_jt, &to64(&jt)) < 1e-6);
+            }
+            net.release_buffers();
+            let x = randn(700 * 4, 1.0, &mut rng);
+            assert_eq!(net.clone().forward(&x, 700), net.forward(&x, 700));
+        }
+    }
+
+    /// At z == 0 both modes use relu'(0) = 0, so they stay adjoint.
+    #[test]
+    fn relu_kink_is_consistent() {
+        let mut rng = StdRng::seed_from_u64(10);
+        let net = Mlp::new(&[3, 8, 2], Activation::Relu, 1.0, &mut rng);
+        let x = [0.0; 6]; // zero input, zero biases: every hidden z is exactly 0
+        let t = randn(net.num_params(), 1.0, &mut rng);
+        let u = randn(4, 1.0, &mut rng);
+        let (_, jt) = net.jvp(&x, 2, &t);
+        let g = net.vjp(&x, 2, &u).grad_params;
+        assert!((dot(&u, &jt) - dot(&g, &t)).abs() < 1e-5);
+        // Only the output bias moves the output here.
+        let nb = net.num_params() - 2;
+        assert!(g[..nb - 16].iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn params_round_trip_and_length_errors() {
+        let mut rng = StdRng::seed_from_u64(4);
+        let mut net = Mlp::new(&[3, 4, 2], Activation::Relu, 0.01, &mut rng);
+        assert_eq!(net.num_params(), 3 * 4 + 4 + 4 * 2 + 2);
+        assert_eq!((net.in_dim(), net.out_dim()), (3, 2));
+        assert_eq!(net.sizes(), &[3, 4, 2]);
+        assert_eq!(net.activation(), Activation::Relu);
+        let p: Vec<f32> = (0..net.num_params()).map(|i| i as f32 * 0.1).collect();
+        net.set_params(&p).unwrap();
+        assert_eq!(net.params(), p);
+
+        // Layout: W0[o][i] at o * in + i, then b0.
+        let x = [1.0, 0.0, 0.0];
+        let y = net.forward(&x, 1);
+        let h: Vec<f32> = (0..4).map(|o| (p[o * 3] + p[12 + o]).max(0.0)).collect();
+        for (o, &yo) in y.iter().enumerate() {
+            let want = p[24 + o] + (0..4).map(|j| p[16 + o * 4 + j] * h[j]).sum::<f32>();
+            assert!((yo - want).abs() < 1e-4, "{yo} vs {want}");
+        }
+
+        assert_eq!(
+            net.set_params(&p[1..]),
+            Err(NnError::ParamLen {
+                expected: 26,
+                got: 25
+            })
+        );
+        assert_eq!(net.params(), p, "failed set_params must not modify");
+        assert_eq!(
+            net.check_input(&[0.0; 5], 2),
+            Err(NnError::InputLen {
+                expected: 6,
+                got: 5
+            })
+        );
+        assert_eq!(
+            net.check_output(&[0.0; 5], 2),
+            Err(NnError::OutputLen {
+                expected: 4,
+                got: 5
+            })
+        );
+        assert!(matches!(
+            Mlp::from_params(&[3, 4, 2], Activation::Tanh, &p[..3]),
+            Err(NnError::ParamLen {
+                expected: 26,
+                got: 3
+            })
+        ));
+        assert!(matches!(
+            Mlp::from_params(&[3], Activation::Tanh, &[]),
+            Err(NnError::Sizes(_))
+        ));
+        assert!(matches!(
+            Mlp::from_params(&[3, 0, 2], Activation::Tanh, &[]),
+            Err(NnError::Sizes(_))
+        ));
+        let again = Mlp::from_params(&[3, 4, 2], Activation::Relu, &p).unwrap();
+        assert_eq!(again.forward(&x, 1), y);
+        assert!(!NnError::ParamLen {
+            expected: 1,
+            got: 2
+        }
+        .to_string()
+        .contains('\n'));
+    }
+
+    #[test]
+    #[should_panic(expected = "Mlp::forward: input has 5 values")]
+    fn forward_panics_on_bad_input() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let net = Mlp::new(&[3, 4, 2], Activation::Tanh, 1.0, &mut rng);
+        net.forward(&[0.0; 5], 2);
+    }
+
+    #[test]
+    fn clone_is_independent() {
+        let mut rng = StdRng::seed_from_u64(6);
+        let net = Mlp::new(&[3, 4, 2], Activation::Tanh, 1.0, &mut rng);
+        let mut other = net.clone();
+        assert_eq!(other.params(), net.params());
+        let p = randn(net.num_params(), 1.0, &mut rng);
+        other.set_params(&p).unwrap();
+        assert_eq!(other.params(), p);
+        assert_ne!(net.params(), p);
+        fn send_sync<T: Send + Sync>() {}
+        send_sync::<Mlp>();
+    }
+
+    #[test]
+    fn batch_rows_are_independent() {
+        let mut rng = StdRng::seed_from_u64(7);
+        let net = random_net(
+            &Case {
+                sizes: vec![4, 16, 2],
+                act: Activation::Tanh,
+                batch: 0,
+            },
+            &mut rng,
+        );
+        let x = randn(3 * 4, 1.0, &mut rng);
+        let all = net.forward(&x, 3);
+        for r in 0..3 {
+            let one = net.forward(&x[r * 4..r * 4 + 4], 1);
+            assert!(one
+                .iter()
+                .zip(&all[r * 2..r * 2 + 2])
+                .all(|(a, b)| (a - b).abs() < 1e-6));
+        }
+        assert!(net.forward(&[], 0).is_empty());
+    }
+
+    #[test]
+    fn orthogonal_init() {
+        let mut rng = StdRng::seed_from_u64(8);
+        let net = Mlp::new(&[8, 16, 16, 3], Activation::Tanh, 0.5, &mut rng);
+        let p = net.params();
+        let gram = |w: &[f32], rows: usize, cols: usize, by_cols: bool| -> Vec<f64> {
+            // by_cols: WᵀW (cols × cols); else WWᵀ (rows × rows).
+            let (k, n) = if by_cols { (cols, rows) } else { (rows, cols) };
+            let at = |v: usize, e: usize| -> f64 {
+                f64::from(if by_cols {
+                    w[e * cols + v]
+                } else {
+                    w[v * cols + e]
+                })
+            };
+            let mut g = vec![0.0; k * k];
+            for a in 0..k {
+                for c in 0..k {
+                    g[a * k + c] = (0..n).map(|e| at(a, e) * at(c, e)).sum();
+                }
+            }
+            g
+        };
+        let near_identity = |g: &[f64], k: usize, s: f64| {
+            for a in 0..k {
+                for c in 0..k {
+                    let want = if a == c { s } else { 0.0 };
+                    assert!(
+                        (g[a * k + c] - want).abs() < 1e-5,
+                        "gram[{a},{c}] = {}",
+                        g[a * k + c]
+                    );
+                }
+            }
+        };
+        // Layer 0: [16, 8] (tall) -> orthonormal columns, gain sqrt 2.
+        near_identity(&gram(&p[..128], 16, 8, true), 8, 2.0);
+        assert!(p[128..144].iter().all(|&b| b == 0.0));
+        // Layer 1: [16, 16] square -> WᵀW = WWᵀ = 2 I.
+        let w1 = &p[144..144 + 256];
+        near_identity(&gram(w1, 16, 16, true), 16, 2.0);
+        near_identity(&gram(w1, 16, 16, false), 16, 2.0);
+        // Layer 2: [3, 16] (wide) -> orthonormal rows, gain 0.5.
+        let w2 = &p[144 + 256 + 16..144 + 256 + 16 + 48];
+        near_identity(&gram(w2, 3, 16, false), 3, 0.25);
+        // Deterministic given the rng.
+        let again = Mlp::new(
+            &[8, 16, 16, 3],
+            Activation::Tanh,
+            0.5,
+            &mut StdRng::seed_from_u64(8),
+        );
+        assert_eq!(again.params(), p);
+    }
+
+    #[test]
+    fn adam_two_steps_torch_semantics() {
+        let mut adam = Adam::new(2, 0.1);
+        let mut p = [1.0f32, -2.0];
+        adam.step(&mut p, &[0.5, -1.0]);
+        // Step 1: m_hat = g, v_hat = g^2, so the update is lr * sign(g).
+        assert!(
+            (p[0] - 0.9).abs() < 1e-6 && (p[1] + 1.9).abs() < 1e-6,
+            "{p:?}"
+        );
+        adam.step(&mut p, &[0.1, 0.3]);
+        // By hand: m = [0.055, -0.06], v = [2.5975e-4, 1.089e-3], bias corrections
+        // 0.19 and 1.999e-3, so p = [0.9 - 0.0803041, -1.9 + 0.0427849].
+        assert!((p[0] - 0.819_695_9).abs() < 1e-5, "{p:?}");
+        assert!((p[1] + 1.857_215).abs() < 1e-5, "{p:?}");
+        assert_eq!(adam.t, 2);
+        assert!((adam.m[0] - 0.055).abs() < 1e-6 && (adam.v[1] / 1.089e-3 - 1.0).abs() < 1e-4);
+        let json = serde_json::to_string(&adam).unwrap();
+        assert_eq!(serde_json::from_str::<Adam>(&json).unwrap(), adam);
+    }
+
+    #[test]
+    fn adam_minimises_quadratic() {
+        let a = [1.0f32, 10.0, 0.1, 3.0];
+        let c = [3.0f32, -1.0, 0.5, 2.0];
+        let mut p = [0.0f32; 4];
+        let mut adam = Adam::new(4, 0.05);
+        for _ in 0..3000 {
+            let g: Vec<f32> = (0..4).map(|i| 2.0 * a[i] * (p[i] - c[i])).collect();
+            adam.step(&mut p, &g);
+        }
+        for i in 0..4 {
+            assert!((p[i] - c[i]).abs() < 1e-2, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn helpers() {
+        assert_eq!(dot(&[1.0, 2.0, 3.0], &[4.0, -5.0, 6.0]), 12.0);
+        assert_eq!(l2_norm(&[3.0, 4.0]), 5.0);
+        assert_eq!(l2_norm(&[]), 0.0);
+        // f64 accumulation: 1e8 + 1 + ... is not lost.
+        let v = vec![1.0f32; 1 << 25];
+        assert_eq!(dot(&v, &v), (1u32 << 25) as f32);
+        assert_eq!(
+            serde_json::to_string(&Activation::Relu).unwrap(),
+            "\"relu\""
+        );
+        assert_eq!(
+            serde_json::from_str::<Activation>("\"tanh\"").unwrap(),
+            Activation::Tanh
+        );
+        pin_threads(1);
+        pin_threads(2); // already initialised: ignored
+    }
+}

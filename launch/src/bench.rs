@@ -1,0 +1,224 @@
+//! `dail bench`: throughput benchmarks (not timed tests). Prints one JSON object per line.
+//!
+//! - `env/<id>`: raw environment steps per second on one core (uniform random actions);
+//! - `rollout/<id>`: an actor's collection loop without transport — K env copies plus the
+//!   batched policy forward — steps per second on one core;
+//! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
+//!   publisher processes that write rows straight into loaned samples.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use dail_actor::env::{make_env, ENV_IDS};
+use dail_actor::policy_for;
+use dail_common::config::Config;
+use dail_common::normalizer::ObsNormalizer;
+use dail_common::transport::{ActorPorts, Ipc, LearnerPorts, TransportSpec};
+use dail_common::wire::{FragmentHeader, RowLayout};
+use rand::{Rng, SeedableRng};
+use serde_json::json;
+
+use crate::cli::{BenchArgs, BenchPublisherArgs};
+
+const OBS: usize = 4;
+const ACT: usize = 1;
+
+/// `dail bench`.
+pub fn bench(a: BenchArgs) -> Result<()> {
+    dail_common::nn::pin_threads(1);
+    let secs = a.seconds;
+    for id in ENV_IDS {
+        let sps = env_steps_per_s(id, secs)?;
+        println!(
+            "{}",
+            json!({"bench": format!("env/{id}"), "steps_per_s": sps})
+        );
+    }
+    for id in ENV_IDS {
+        let sps = rollout_steps_per_s(id, a.envs, secs)?;
+        println!(
+            "{}",
+            json!({"bench": format!("rollout/{id}"), "envs": a.envs, "steps_per_s": sps})
+        );
+    }
+    for p in [1usize, 2] {
+        let (rows, frags, lost) = ingest(p, a.envs, a.fragment_steps, secs)?;
+        println!(
+            "{}",
+            json!({"bench": "transport/ingest", "publishers": p, "rows_per_fragment": a.envs * a.fragment_steps,
+                   "transitions_per_s": rows, "fragments_per_s": frags, "lost_fragments": lost})
+        );
+    }
+    Ok(())
+}
+
+fn env_steps_per_s(id: &str, secs: f64) -> Result<f64> {
+    let mut env = make_env(id)?;
+    let spec = env.spec().clone();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+    let mut obs = vec![0.0f32; spec.obs_dim];
+    let mut act = vec![0.0f32; spec.action_space.dim()];
+    env.reset(&mut rng, &mut obs);
+    let (mut steps, t0) = (0u64, Instant::now());
+    while t0.elapsed().as_secs_f64() < secs {
+        for _ in 0..10_000 {
+            match &spec.action_space {
+                dail_actor::env::ActionSpace::Discrete(n) => act[0] = rng.gen_range(0..*n) as f32,
+                dail_actor::env::ActionSpace::Box { low, high } => {
+                    for (j, x) in act.iter_mut().enumerate() {
+                        *x = rng.gen_range(low[j]..=high[j]);
+                    }
+                }
+            }
+            let s = env.step(&act, &mut obs)?;
+            if s.terminated || s.truncated {
+                env.reset(&mut rng, &mut obs);
+            }
+        }
+        steps += 10_000;
+    }
+    Ok(steps as f64 / t0.elapsed().as_secs_f64())
+}
+
+fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {
+    let task = dail_common::config::TASKS
+        .iter()
+        .find(|(_, e)| *e == id)
+        .map(|(t, _)| *t)
+        .context("task of env")?;
+    let cfg = Config::for_task(task)?;
+    let mut envs: Vec<_> = (0..k).map(|_| make_env(id)).collect::<Result<_, _>>()?;
+    let spec = envs[0].spec().clone();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let policy = policy_for(&cfg, &spec, &mut rng);
+    let norm = ObsNormalizer::identity(spec.obs_dim);
+    let od = spec.obs_dim;
+    let ad = spec.action_space.dim();
+    let mut obs = vec![0.0f32; k * od];
+    let mut nobs = vec![0.0f32; k * od];
+    let mut act = vec![0.0f32; k * ad];
+    let mut logp = vec![0.0f32; k];
+    for (e, env) in envs.iter_mut().enumerate() {
+        env.reset(&mut rng, &mut obs[e * od..(e + 1) * od]);
+    }
+    let (mut steps, t0) = (0u64, Instant::now());
+    while t0.elapsed().as_secs_f64() < secs {
+        for _ in 0..256 {
+            for e in 0..k {
+                norm.apply(&obs[e * od..(e + 1) * od], &mut nobs[e * od..(e + 1) * od]);
+            }
+            policy.act(&nobs, k, false, &mut rng, &mut act, &mut logp);
+            for (e, env) in envs.iter_mut().enumerate() {
+                let o = &mut obs[e * od..(e + 1) * od];
+                let s = env.step(&act[e * ad..(e + 1) * ad], o)?;
+                if s.terminated || s.truncated {
+                    env.reset(&mut rng, o);
+                }
+            }
+        }
+        steps += 256 * k as u64;
+    }
+    Ok(steps as f64 / t0.elapsed().as_secs_f64())
+}
+
+fn bench_spec(run_id: &str, max_actors: usize) -> TransportSpec {
+    TransportSpec {
+        run_id: run_id.to_string(),
+        task: "bench".into(),
+        obs_dim: OBS,
+        act_dim: ACT,
+        max_actors,
+    }
+}
+
+/// Receives from `publishers` child processes for `secs`; returns (rows/s, fragments/s, lost).
+fn ingest(publishers: usize, k: usize, n: usize, secs: f64) -> Result<(f64, f64, u64)> {
+    let run_id = format!("bench-{}-{publishers}", std::process::id());
+    let spec = bench_spec(&run_id, publishers.max(2));
+    let ports = LearnerPorts::<Ipc>::new(&spec, 1)?;
+    let exe = std::env::current_exe()?;
+    let mut children = Vec::new();
+    for i in 0..publishers {
+        children.push(
+            std::process::Command::new(&exe)
+                .args([
+                    "bench-publisher",
+                    "--run-id",
+                    &run_id,
+                    "--id",
+                    &i.to_string(),
+                    "--envs",
+                    &k.to_string(),
+                    "--fragment-steps",
+                    &n.to_string(),
+                    "--seconds",
+                    &(secs + 2.0).to_string(),
+                ])
+                .spawn()
+                .context("spawning bench publisher")?,
+        );
+    }
+    // Warm-up: wait for the first fragment of every publisher.
+    let l = RowLayout::new(OBS, ACT);
+    let mut next_seq = vec![None::<u64>; publishers];
+    let mut lost = 0u64;
+    let mut checksum = 0.0f64;
+    let mut count = |h: &FragmentHeader, rows: &[f32], rows_seen: &mut u64, frags: &mut u64| {
+        let id = h.actor_id as usize;
+        if let Some(e) = next_seq[id] {
+            lost += h.seq.saturating_sub(e);
+        }
+        next_seq[id] = Some(h.seq + 1);
+        // Read every row in place, as the learner does.
+        for r in rows.chunks_exact(l.stride()) {
+            checksum += f64::from(r[l.reward()]);
+        }
+        *rows_seen += u64::from(h.n_envs * h.n_steps);
+        *frags += 1;
+    };
+    let t_start = Instant::now();
+    let (mut warm_rows, mut warm_frags) = (0u64, 0u64);
+    while warm_frags < publishers as u64 && t_start.elapsed() < Duration::from_secs(10) {
+        ports.wait(Duration::from_millis(100))?;
+        ports.drain_fragments(|h, r| count(h, r, &mut warm_rows, &mut warm_frags))?;
+    }
+    let (mut rows, mut frags) = (0u64, 0u64);
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < secs {
+        ports.wait(Duration::from_millis(100))?;
+        ports.drain_fragments(|h, r| count(h, r, &mut rows, &mut frags))?;
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    for mut c in children {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    std::hint::black_box(checksum);
+    Ok((rows as f64 / dt, frags as f64 / dt, lost))
+}
+
+/// `dail bench-publisher` (internal): publishes fragments as fast as it can.
+pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
+    let spec = bench_spec(&a.run_id, 2);
+    let l = RowLayout::new(OBS, ACT);
+    let len = a.envs * a.fragment_steps * l.stride();
+    let ports = ActorPorts::<Ipc>::new(&spec, a.id, len)?;
+    let t0 = Instant::now();
+    let mut seq = 0u64;
+    while t0.elapsed().as_secs_f64() < a.seconds {
+        ports.send_fragment(len, |h, rows| {
+            h.actor_id = a.id as u32;
+            h.seq = seq;
+            h.n_envs = a.envs as u32;
+            h.n_steps = a.fragment_steps as u32;
+            h.obs_dim = OBS as u32;
+            h.act_dim = ACT as u32;
+            for (i, r) in rows.chunks_exact_mut(l.stride()).enumerate() {
+                r[l.reward()] = i as f32;
+                r[l.obs()] = seq as f32;
+            }
+        })?;
+        seq += 1;
+    }
+    Ok(())
+}

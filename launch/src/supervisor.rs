@@ -1,0 +1,314 @@
+//! `dail train`: resolves the config, prepares the run directory, starts the learner and the
+//! actors as child processes, forwards their logs, and stops everything cleanly on Ctrl-C or
+//! when one of them fails.
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use dail_common::config::Config;
+use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
+
+use crate::cli::TrainArgs;
+use crate::roles::RUN_ID_FILE;
+
+/// Marker the learner writes once its services exist and version 0 is published.
+pub const READY_FILE: &str = "learner.ready";
+
+/// How long the learner may take to come up.
+const LEARNER_START_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long children get to exit after shutdown or Ctrl-C before they are killed.
+const EXIT_GRACE: Duration = Duration::from_secs(15);
+
+/// Resolves the configuration: task defaults, then the config file, then the flags.
+pub fn resolve_config(a: &TrainArgs) -> Result<Config> {
+    let mut doc = match &a.config {
+        Some(path) => {
+            if !path.is_file() {
+                bail!("config file {} does not exist", path.display());
+            }
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("config file {}", path.display()))?;
+            toml::from_str::<toml::Table>(&text)
+                .map_err(|e| anyhow!("{}: {}", path.display(), one_line(&e.to_string())))?
+        }
+        None => toml::Table::new(),
+    };
+    if let Some(t) = &a.task {
+        doc.insert("task".into(), toml::Value::String(t.clone()));
+    }
+    if let Some(x) = &a.algo {
+        doc.insert("algo".into(), toml::Value::String(x.clone()));
+    }
+    if let Some(n) = a.actors {
+        doc.insert("actors".into(), toml::Value::Integer(n as i64));
+    }
+    if let Some(s) = a.seed {
+        doc.insert("seed".into(), toml::Value::Integer(s as i64));
+    }
+    if let Some(s) = a.total_steps {
+        let run = doc
+            .entry("run")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let Some(t) = run.as_table_mut() {
+            t.insert("total_env_steps".into(), toml::Value::Integer(s as i64));
+        }
+    }
+    let origin = a
+        .config
+        .as_ref()
+        .map_or("command line".to_string(), |p| p.display().to_string());
+    let text = toml::to_string(&doc).context("config")?;
+    Ok(Config::from_toml_str(&text, &origin, "cartpole")?)
+}
+
+fn one_line(s: &str) -> String {
+    s.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// A child process with its stderr forwarded line by line under a prefix.
+struct ChildProc {
+    name: String,
+    child: Child,
+    last_line: Arc<Mutex<String>>,
+    forwarder: Option<JoinHandle<()>>,
+}
+
+impl ChildProc {
+    fn spawn(name: &str, args: &[&str]) -> Result<Self> {
+        let exe = std::env::current_exe().context("locating the dail executable")?;
+        let mut cmd = Command::new(exe);
+        cmd.args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        // SAFETY: prctl is async-signal-safe; it makes the child receive SIGTERM when this
+        // supervisor dies, so no orphan keeps shared memory alive.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let mut child = cmd.spawn().with_context(|| format!("starting {name}"))?;
+        let stderr = child.stderr.take().expect("piped");
+        let last_line = Arc::new(Mutex::new(String::new()));
+        let last = Arc::clone(&last_line);
+        let prefix = format!("[{name}] ");
+        let forwarder = std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                eprintln!("{prefix}{line}");
+                if !line.trim().is_empty() {
+                    *last.lock().expect("not poisoned") = line;
+                }
+            }
+        });
+        Ok(Self {
+            name: name.to_string(),
+            child,
+            last_line,
+            forwarder: Some(forwarder),
+        })
+    }
+
+    fn try_wait(&mut self) -> Result<Option<ExitStatus>> {
+        Ok(self.child.try_wait()?)
+    }
+
+    fn signal(&self, sig: i32) {
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(self.child.id() as i32, sig);
+        }
+    }
+
+    fn wait_for_exit(&mut self, grace: Duration) -> ExitStatus {
+        let t0 = Instant::now();
+        loop {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                self.join();
+                return s;
+            }
+            if t0.elapsed() > grace {
+                let _ = self.child.kill();
+                let s = self.child.wait().expect("wait after kill");
+                self.join();
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn join(&mut self) {
+        if let Some(h) = self.forwarder.take() {
+            let _ = h.join();
+        }
+    }
+
+    fn error_line(&self) -> String {
+        let l = self.last_line.lock().expect("not poisoned").clone();
+        l.strip_prefix("error: ").unwrap_or(&l).to_string()
+    }
+}
+
+fn default_out(cfg: &Config) -> PathBuf {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    PathBuf::from("runs").join(format!("{}-{}-s{}-{t}", cfg.task, cfg.algo, cfg.seed))
+}
+
+fn new_run_id(cfg: &Config) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    format!("{}-{}-{:08x}", cfg.task, std::process::id(), nanos)
+}
+
+/// Creates the run directory (owner-only) and writes the resolved config and run id.
+fn prepare_run_dir(dir: &Path, cfg: &Config, run_id: &str) -> Result<()> {
+    if dir.join(SUMMARY_FILE).exists() || dir.join(CONFIG_FILE).exists() {
+        bail!(
+            "{} already holds a run (choose another --out)",
+            dir.display()
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+        .with_context(|| format!("{}", dir.display()))?;
+    std::fs::write(dir.join(CONFIG_FILE), cfg.to_toml())
+        .with_context(|| format!("writing {}", dir.join(CONFIG_FILE).display()))?;
+    std::fs::write(dir.join(RUN_ID_FILE), format!("{run_id}\n"))
+        .with_context(|| format!("writing {}", dir.join(RUN_ID_FILE).display()))?;
+    Ok(())
+}
+
+/// `dail train`.
+pub fn train(a: TrainArgs) -> Result<()> {
+    let cfg = resolve_config(&a)?;
+    let dir = a.out.clone().unwrap_or_else(|| default_out(&cfg));
+    let run_id = new_run_id(&cfg);
+    prepare_run_dir(&dir, &cfg, &run_id)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = Arc::clone(&interrupted);
+        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+            .context("installing the Ctrl-C handler")?;
+    }
+    let dir_s = dir.display().to_string();
+    eprintln!(
+        "dail: training {} with {} on {} actor(s), seed {} -> {}",
+        cfg.task, cfg.algo, cfg.actors, cfg.seed, dir_s
+    );
+
+    let mut learner = ChildProc::spawn("learner", &["learner", "--run", &dir_s])?;
+    let t0 = Instant::now();
+    while !dir.join(READY_FILE).exists() {
+        if let Some(status) = learner.try_wait()? {
+            learner.join();
+            bail!(
+                "learner exited ({status}) during start-up: {}",
+                learner.error_line()
+            );
+        }
+        if t0.elapsed() > LEARNER_START_TIMEOUT || interrupted.load(Ordering::SeqCst) {
+            learner.signal(libc::SIGTERM);
+            learner.wait_for_exit(EXIT_GRACE);
+            bail!("learner did not start within {LEARNER_START_TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut actors = Vec::with_capacity(cfg.actors);
+    for i in 0..cfg.actors {
+        let id = i.to_string();
+        actors.push(ChildProc::spawn(
+            &format!("actor {i}"),
+            &["actor", "--run", &dir_s, "--id", &id],
+        )?);
+    }
+
+    // Supervise until the learner ends or something fails.
+    let outcome: Result<()> = loop {
+        if interrupted.load(Ordering::SeqCst) {
+            // The terminal's SIGINT reached every child too; make sure the learner finishes.
+            learner.signal(libc::SIGINT);
+            let status = learner.wait_for_exit(EXIT_GRACE);
+            for a in &mut actors {
+                a.signal(libc::SIGTERM);
+                a.wait_for_exit(EXIT_GRACE);
+            }
+            break Err(anyhow!(
+                "interrupted (learner {status}); partial results in {dir_s}"
+            ));
+        }
+        if let Some(status) = learner.try_wait()? {
+            learner.join();
+            let mut actor_fail = None;
+            for a in &mut actors {
+                let s = a.wait_for_exit(EXIT_GRACE);
+                if !s.success() && actor_fail.is_none() {
+                    actor_fail = Some(format!("{} exited ({s}): {}", a.name, a.error_line()));
+                }
+            }
+            if !status.success() {
+                break Err(anyhow!(
+                    "learner exited ({status}): {}",
+                    learner.error_line()
+                ));
+            }
+            if let Some(f) = actor_fail {
+                tracing::warn!("{f}");
+            }
+            break Ok(());
+        }
+        let mut failed = None;
+        for a in &mut actors {
+            if let Some(s) = a.try_wait()? {
+                if !s.success() {
+                    a.join();
+                    failed = Some(format!("{} exited ({s}): {}", a.name, a.error_line()));
+                    break;
+                }
+            }
+        }
+        if let Some(f) = failed {
+            learner.signal(libc::SIGTERM);
+            learner.wait_for_exit(EXIT_GRACE);
+            for a in &mut actors {
+                a.signal(libc::SIGTERM);
+                a.wait_for_exit(EXIT_GRACE);
+            }
+            break Err(anyhow!(f));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let _ = std::fs::remove_file(dir.join(READY_FILE));
+    outcome?;
+    let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
+    println!("{}", serde_json::to_string(&summary)?);
+    eprintln!(
+        "dail: {} {} seed {}: eval {:.2} ± {:.2} over {} episodes after {} env steps in {:.1} s",
+        summary.task,
+        summary.algo,
+        summary.seed,
+        summary.eval_mean,
+        summary.eval_std,
+        summary.eval_episodes,
+        summary.env_steps_trained,
+        summary.wall_seconds
+    );
+    Ok(())
+}

@@ -1,0 +1,493 @@
+//! The learner: receives fragments, keeps only those of the current policy version, updates
+//! the policy when every live actor has delivered its quota, and broadcasts the new weights.
+//!
+//! Like the actor it is a state machine ([`Learner::poll`]) so that the same code runs as its
+//! own process ([`Learner::run`]) or interleaved with actors in one thread.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use dail_actor::env::{env_spec, EnvSpec};
+use dail_actor::eval::{evaluate, EvalResult};
+use dail_actor::seeding::{mix, stream};
+use dail_actor::{policy_for, transport_spec};
+use dail_common::config::Config;
+use dail_common::nn::Mlp;
+use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
+use dail_common::transport::LearnerPorts;
+use dail_common::wire::{run_tag, ActorState, FragmentHeader, WeightsHeader, LAYOUT_VERSION};
+use iceoryx2::prelude::Service;
+use rand::rngs::StdRng;
+use serde_json::json;
+
+use crate::error::LearnerError;
+use crate::rollout::Batch;
+use crate::run_files::{write_json, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE};
+use crate::trpo::Trpo;
+
+/// How long the learner waits for the configured actors to join.
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// What the learner knows about one actor.
+#[derive(Debug, Clone)]
+struct ActorInfo {
+    last_seen: Instant,
+    done_version: Option<u64>,
+    next_seq: Option<u64>,
+    env_steps: u64,
+}
+
+/// Result of one [`Learner::poll`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnerPoll {
+    /// Nothing to do right now: wait for actors.
+    Waiting,
+    /// Did some work; poll again.
+    Progress,
+    /// Training is over; call [`Learner::finish`].
+    Finished,
+}
+
+/// Counters reported in metrics and the summary.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counters {
+    env_steps: u64,
+    env_steps_trained: u64,
+    updates: u64,
+    stale_fragments: u64,
+    rejected_fragments: u64,
+    lost_fragments: u64,
+}
+
+/// The learner of one run.
+pub struct Learner<S: Service> {
+    cfg: Config,
+    run_dir: PathBuf,
+    ports: LearnerPorts<S>,
+    spec: EnvSpec,
+    run_tag: u64,
+    trpo: Trpo,
+    rms: RunningMeanStd,
+    norm: ObsNormalizer,
+    version: u64,
+    batch: Batch,
+    actors: BTreeMap<u32, ActorInfo>,
+    joined: bool,
+    no_actor_since: Option<Instant>,
+    counters: Counters,
+    rng: StdRng,
+    metrics: MetricsLog,
+    start: Instant,
+    next_eval_at: u64,
+    last_eval: Option<f64>,
+    reached: Option<(u64, f64)>,
+    last_update_at: Instant,
+    steps_at_last_update: u64,
+}
+
+impl<S: Service> Learner<S> {
+    /// Builds networks from the config's seed, opens the services and publishes version 0.
+    pub fn new(cfg: Config, run_dir: &Path, run_id: &str) -> Result<Self, LearnerError> {
+        let spec = env_spec(cfg.env_id()).map_err(dail_actor::ActorError::from)?;
+        let tspec = transport_spec(&cfg, run_id)?;
+        let mut init = stream(cfg.seed, u64::MAX - 1, 0, 0);
+        let policy = policy_for(&cfg, &spec, &mut init);
+        let mut vsizes = vec![spec.obs_dim];
+        vsizes.extend_from_slice(&cfg.policy.value_hidden);
+        vsizes.push(1);
+        let value = Mlp::new(&vsizes, cfg.policy.activation, 1.0, &mut init);
+        let weights_len = policy.num_params() + 2 * spec.obs_dim;
+        let ports = LearnerPorts::<S>::new(&tspec, weights_len)?;
+        let (cleaned, _) = ports.services().cleanup_dead_nodes();
+        if cleaned > 0 {
+            tracing::info!(
+                cleaned,
+                "removed stale shared-memory resources of dead processes"
+            );
+        }
+        let rms = RunningMeanStd::new(spec.obs_dim);
+        let norm = rms.snapshot(cfg.policy.obs_clip, cfg.policy.normalize_obs);
+        let trpo = Trpo::new(policy, value, cfg.trpo.clone());
+        let metrics = MetricsLog::open(run_dir)?;
+        let mut l = Self {
+            batch: Batch::new(spec.obs_dim, spec.action_space.dim()),
+            rng: stream(cfg.seed, u64::MAX - 1, 1, 0),
+            next_eval_at: cfg.run.eval_every_steps,
+            run_dir: run_dir.to_path_buf(),
+            run_tag: run_tag(run_id),
+            ports,
+            spec,
+            trpo,
+            rms,
+            norm,
+            version: 0,
+            actors: BTreeMap::new(),
+            joined: false,
+            no_actor_since: None,
+            counters: Counters::default(),
+            metrics,
+            start: Instant::now(),
+            last_eval: None,
+            reached: None,
+            last_update_at: Instant::now(),
+            steps_at_last_update: 0,
+            cfg,
+        };
+        l.publish(false)?;
+        Ok(l)
+    }
+
+    /// Current policy version.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    fn live_actors(&self) -> usize {
+        self.actors.len()
+    }
+
+    fn steps_per_env(&self) -> u32 {
+        let live = self.live_actors().max(self.cfg.actors).max(1);
+        let per = self
+            .cfg
+            .trpo
+            .batch_steps
+            .div_ceil(live * self.cfg.actor.envs_per_actor);
+        per.max(1) as u32
+    }
+
+    fn publish(&mut self, shutdown: bool) -> Result<(), LearnerError> {
+        let n = self.trpo.policy.num_params();
+        let od = self.spec.obs_dim;
+        let header = WeightsHeader {
+            layout_version: LAYOUT_VERSION,
+            shutdown: u32::from(shutdown),
+            run_tag: self.run_tag,
+            policy_version: self.version,
+            n_params: n as u32,
+            obs_dim: od as u32,
+            steps_per_env: self.steps_per_env(),
+            live_actors: self.live_actors() as u32,
+        };
+        let params = self.trpo.policy.params();
+        let norm = &self.norm;
+        self.ports.publish_weights(header, n + 2 * od, |p| {
+            p[..n].copy_from_slice(&params);
+            norm.write_to(&mut p[n..]);
+        })?;
+        Ok(())
+    }
+
+    /// Receives what arrived, and updates when the batch is complete.
+    pub fn poll(&mut self) -> Result<LearnerPoll, LearnerError> {
+        let now = Instant::now();
+        // Heartbeats: liveness.
+        let tag = self.run_tag;
+        let mut leaving = vec![];
+        let actors = &mut self.actors;
+        self.ports.drain_heartbeats(|hb| {
+            if hb.run_tag != tag || hb.layout_version != LAYOUT_VERSION {
+                return;
+            }
+            if ActorState::from_u32(hb.state) == Some(ActorState::Leaving) {
+                leaving.push(hb.actor_id);
+                return;
+            }
+            let a = actors.entry(hb.actor_id).or_insert(ActorInfo {
+                last_seen: now,
+                done_version: None,
+                next_seq: None,
+                env_steps: 0,
+            });
+            a.last_seen = now;
+            a.env_steps = a.env_steps.max(hb.env_steps);
+        })?;
+        for id in leaving {
+            if self.actors.remove(&id).is_some() {
+                tracing::info!(actor = id, "actor left");
+            }
+        }
+        let timeout = Duration::from_millis(self.cfg.transport.heartbeat_timeout_ms);
+        let dead: Vec<u32> = self
+            .actors
+            .iter()
+            .filter(|(_, a)| now.duration_since(a.last_seen) > timeout)
+            .map(|(id, _)| *id)
+            .collect();
+        for id in dead {
+            tracing::warn!(actor = id, "actor silent for {timeout:?}: treated as dead");
+            self.actors.remove(&id);
+            self.ports.services().cleanup_dead_nodes();
+        }
+
+        // Fragments: keep the current version only.
+        let mut progressed = false;
+        let (version, batch, actors, counters) = (
+            self.version,
+            &mut self.batch,
+            &mut self.actors,
+            &mut self.counters,
+        );
+        self.ports.drain_fragments(|h: &FragmentHeader, rows| {
+            progressed = true;
+            if h.run_tag != tag || h.layout_version != LAYOUT_VERSION {
+                counters.rejected_fragments += 1;
+                return;
+            }
+            let steps = u64::from(h.n_envs) * u64::from(h.n_steps);
+            counters.env_steps += steps;
+            let a = actors.entry(h.actor_id).or_insert(ActorInfo {
+                last_seen: now,
+                done_version: None,
+                next_seq: None,
+                env_steps: 0,
+            });
+            a.last_seen = now;
+            if let Some(expect) = a.next_seq {
+                if h.seq > expect {
+                    counters.lost_fragments += h.seq - expect;
+                }
+            }
+            a.next_seq = Some(h.seq + 1);
+            if h.policy_version != version {
+                counters.stale_fragments += 1;
+                return;
+            }
+            if !batch.push_fragment(h, rows) {
+                counters.rejected_fragments += 1;
+                tracing::warn!(
+                    actor = h.actor_id,
+                    "fragment rejected: malformed or non-finite"
+                );
+                return;
+            }
+            if h.last_of_version != 0 {
+                a.done_version = Some(version);
+            }
+        })?;
+
+        // Startup barrier: all configured actors must join.
+        if !self.joined {
+            if self.live_actors() >= self.cfg.actors {
+                self.joined = true;
+                tracing::info!(actors = self.live_actors(), "all actors joined");
+            } else if self.start.elapsed() > JOIN_TIMEOUT {
+                return Err(LearnerError::ActorsMissing {
+                    joined: self.live_actors(),
+                    expected: self.cfg.actors,
+                    secs: JOIN_TIMEOUT.as_secs(),
+                });
+            } else {
+                return Ok(if progressed {
+                    LearnerPoll::Progress
+                } else {
+                    LearnerPoll::Waiting
+                });
+            }
+        }
+        if self.actors.is_empty() {
+            let since = *self.no_actor_since.get_or_insert(now);
+            if now.duration_since(since) > 2 * timeout {
+                return Err(LearnerError::NoActors {
+                    secs: now.duration_since(since).as_secs(),
+                });
+            }
+        } else {
+            self.no_actor_since = None;
+        }
+
+        let complete = !self.batch.is_empty()
+            && !self.actors.is_empty()
+            && self
+                .actors
+                .values()
+                .all(|a| a.done_version == Some(self.version));
+        if !complete {
+            return Ok(if progressed {
+                LearnerPoll::Progress
+            } else {
+                LearnerPoll::Waiting
+            });
+        }
+        self.update()?;
+        if self.should_stop() {
+            return Ok(LearnerPoll::Finished);
+        }
+        self.publish(false)?;
+        Ok(LearnerPoll::Progress)
+    }
+
+    fn should_stop(&self) -> bool {
+        self.reached.is_some() || self.counters.env_steps_trained >= self.cfg.run.total_env_steps
+    }
+
+    fn update(&mut self) -> Result<(), LearnerError> {
+        let t0 = Instant::now();
+        let n = self.batch.len();
+        let rewards = self.batch.env_rewards.clone();
+        let stats = self
+            .trpo
+            .update(&self.batch, &rewards, &self.norm, &mut self.rng);
+        let update_s = t0.elapsed().as_secs_f64();
+        // The normaliser moves after the update, so version v's policy and stats stay paired.
+        self.rms
+            .update_strided(&self.batch.obs, self.spec.obs_dim, n);
+        self.norm = self
+            .rms
+            .snapshot(self.cfg.policy.obs_clip, self.cfg.policy.normalize_obs);
+        self.version += 1;
+        self.counters.updates += 1;
+        self.counters.env_steps_trained += n as u64;
+
+        let ep_mean = if self.batch.episodes.is_empty() {
+            None
+        } else {
+            Some(
+                self.batch.episodes.iter().map(|e| e.0).sum::<f64>()
+                    / self.batch.episodes.len() as f64,
+            )
+        };
+        let mut eval = None;
+        if self.cfg.run.eval_every_steps > 0 && self.counters.env_steps_trained >= self.next_eval_at
+        {
+            while self.next_eval_at <= self.counters.env_steps_trained {
+                self.next_eval_at += self.cfg.run.eval_every_steps;
+            }
+            let r = self.evaluate(self.cfg.run.eval_episodes, mix(self.counters.updates))?;
+            if let Some(target) = self.cfg.run.target_return {
+                if r.mean >= target && self.reached.is_none() {
+                    self.reached = Some((
+                        self.counters.env_steps_trained,
+                        self.start.elapsed().as_secs_f64(),
+                    ));
+                }
+            }
+            self.last_eval = Some(r.mean);
+            eval = Some(r);
+        }
+        let wall = self.start.elapsed().as_secs_f64();
+        let dt = self.last_update_at.elapsed().as_secs_f64().max(1e-9);
+        let sps = (self.counters.env_steps - self.steps_at_last_update) as f64 / dt;
+        self.last_update_at = Instant::now();
+        self.steps_at_last_update = self.counters.env_steps;
+        let mut rec = json!({
+            "update": self.counters.updates,
+            "policy_version": self.version,
+            "env_steps": self.counters.env_steps,
+            "env_steps_trained": self.counters.env_steps_trained,
+            "wall_s": wall,
+            "charts/episodes": self.batch.episodes.len(),
+            "losses/policy_kl": stats.kl,
+            "losses/surrogate_old": stats.surrogate_old,
+            "losses/surrogate_new": stats.surrogate_new,
+            "losses/value": stats.value_loss,
+            "losses/explained_variance": stats.explained_variance,
+            "losses/entropy": stats.entropy,
+            "trpo/step_fraction": stats.step_fraction,
+            "trpo/line_search_trials": stats.line_search_trials,
+            "trpo/cg_residual": stats.cg_residual,
+            "debug/logp_mismatch": stats.logp_mismatch,
+            "perf/env_steps_per_s": sps,
+            "perf/update_s": update_s,
+            "transport/stale_fragments": self.counters.stale_fragments,
+            "transport/rejected_fragments": self.counters.rejected_fragments,
+            "transport/lost_fragments": self.counters.lost_fragments,
+            "transport/live_actors": self.live_actors(),
+        });
+        if let Some(m) = ep_mean {
+            rec["charts/episodic_return"] = json!(m);
+        }
+        if let Some(r) = &eval {
+            rec["charts/eval_return"] = json!(r.mean);
+            rec["charts/eval_return_std"] = json!(r.std);
+        }
+        self.metrics.write(&rec)?;
+        tracing::info!(
+            "update {:>4} | steps {:>8} | return {:>8} | eval {:>8} | kl {:.4} | {:>7.0} steps/s",
+            self.counters.updates,
+            self.counters.env_steps_trained,
+            ep_mean.map_or("-".into(), |m| format!("{m:.1}")),
+            eval.as_ref()
+                .map_or("-".into(), |r| format!("{:.1}", r.mean)),
+            stats.kl,
+            sps
+        );
+        self.batch.clear();
+        for a in self.actors.values_mut() {
+            a.done_version = None;
+        }
+        Ok(())
+    }
+
+    /// Deterministic evaluation of the current policy with the current normaliser.
+    pub fn evaluate(&self, episodes: usize, seed: u64) -> Result<EvalResult, LearnerError> {
+        Ok(evaluate(
+            &self.trpo.policy,
+            &self.norm,
+            self.cfg.env_id(),
+            episodes,
+            seed,
+        )?)
+    }
+
+    /// Runs until training ends (or SIGINT/SIGTERM), then finishes the run.
+    pub fn run(mut self) -> Result<Summary, LearnerError> {
+        loop {
+            if self.ports.services().termination_requested() {
+                tracing::warn!("termination requested: finishing early");
+                break;
+            }
+            match self.poll()? {
+                LearnerPoll::Finished => break,
+                LearnerPoll::Progress => {}
+                LearnerPoll::Waiting => self.ports.wait(Duration::from_millis(50))?,
+            }
+        }
+        self.finish()
+    }
+
+    /// Tells actors to stop, runs the final evaluation, writes the final policy and summary.
+    pub fn finish(mut self) -> Result<Summary, LearnerError> {
+        let wall_seconds = self.start.elapsed().as_secs_f64();
+        self.publish(true)?;
+        let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
+        write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
+        let eval = self.evaluate(
+            self.cfg.run.final_eval_episodes,
+            final_eval_seed(self.cfg.seed),
+        )?;
+        let summary = Summary {
+            task: self.cfg.task.clone(),
+            algo: self.cfg.algo.clone(),
+            seed: self.cfg.seed,
+            actors: self.cfg.actors,
+            env_steps: self.counters.env_steps,
+            env_steps_trained: self.counters.env_steps_trained,
+            wall_seconds,
+            eval_mean: eval.mean,
+            eval_std: eval.std,
+            eval_episodes: eval.episodes,
+            updates: self.counters.updates,
+            reached_target: self.reached.is_some(),
+            env_steps_to_target: self.reached.map(|r| r.0),
+            wall_seconds_to_target: self.reached.map(|r| r.1),
+            stale_fragments: self.counters.stale_fragments,
+            rejected_fragments: self.counters.rejected_fragments,
+            lost_fragments: self.counters.lost_fragments,
+        };
+        write_json(&self.run_dir.join(SUMMARY_FILE), &summary)?;
+        tracing::info!(
+            "final eval over {} episodes: {:.2} ± {:.2}",
+            eval.episodes,
+            eval.mean,
+            eval.std
+        );
+        Ok(summary)
+    }
+}
+
+/// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.
+pub fn final_eval_seed(seed: u64) -> u64 {
+    mix(seed ^ 0x5EED_E7A1)
+}

@@ -1,0 +1,404 @@
+//! TRPO (Schulman et al. 2015) with GAE(λ) — the whole update, top to bottom.
+//!
+//! 1. Normalise observations with the snapshot the actors used for this policy version.
+//! 2. Values V(s_t), V(s_{t+1}); GAE over each env segment. `terminated` cuts the bootstrap,
+//!    `truncated` bootstraps from V(final observation), and a segment's last row bootstraps
+//!    from V(s_{t+1}) too (the episode goes on in the next fragment).
+//! 3. Advantage normalisation (optional).
+//! 4. Policy gradient g of the surrogate L(θ) = E[π_θ(a|s)/π_old(a|s) · A].
+//! 5. Conjugate gradient on (F + δI)x = g with exact Fisher-vector products
+//!    ([`Policy::fisher_vector_product`]), on all rows or a subsample.
+//! 6. Full step β·x with β = sqrt(2·max_kl / xᵀFx); backtracking line search that accepts the
+//!    first step with KL(old‖new) ≤ max_kl and L(new) > L(old); otherwise θ stays.
+//! 7. Value regression with Adam on the GAE returns.
+
+use dail_common::config::TrpoConfig;
+use dail_common::nn::{dot, Adam, Mlp};
+use dail_common::normalizer::ObsNormalizer;
+use dail_common::policy::Policy;
+use rand::seq::SliceRandom;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::rollout::Batch;
+
+/// Diagnostics of one update (namespaced names go to metrics).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrpoStats {
+    /// Surrogate before the step (0 when advantages are normalised).
+    pub surrogate_old: f64,
+    /// Surrogate after the accepted step.
+    pub surrogate_new: f64,
+    /// KL(old ‖ new) of the accepted step (0 when rejected).
+    pub kl: f64,
+    /// Line-search step fraction accepted (0 when every step was rejected).
+    pub step_fraction: f64,
+    /// Line-search trials used.
+    pub line_search_trials: usize,
+    /// Mean squared error of the value net on the returns, before fitting.
+    pub value_loss: f64,
+    /// Explained variance of the returns by the value net, before fitting.
+    pub explained_variance: f64,
+    /// Mean policy entropy.
+    pub entropy: f64,
+    /// Largest |actor log π − learner log π| over the batch (on-policy check; ~1e-6).
+    pub logp_mismatch: f64,
+    /// Residual ‖(F+δI)x − g‖ / ‖g‖ of conjugate gradient.
+    pub cg_residual: f64,
+}
+
+/// Generalised advantage estimates and returns over the batch's segments.
+///
+/// `rewards[t]`, `values[t] = V(s_t)`, `next_values[t] = V(s_{t+1})`.
+pub fn gae(
+    batch: &Batch,
+    rewards: &[f32],
+    values: &[f32],
+    next_values: &[f32],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = batch.len();
+    let mut adv = vec![0.0f32; n];
+    for seg in &batch.segments {
+        let mut last = 0.0f64;
+        for t in (seg.start..seg.start + seg.len).rev() {
+            let term = batch.terminated[t];
+            let done = term || batch.truncated[t];
+            let boot = if term { 0.0 } else { f64::from(next_values[t]) };
+            let delta = f64::from(rewards[t]) + gamma * boot - f64::from(values[t]);
+            // An episode end cuts the recursion; the segment end is handled by `last = 0` at start.
+            let carry = if done || t == seg.start + seg.len - 1 {
+                0.0
+            } else {
+                last
+            };
+            last = delta + gamma * lambda * carry;
+            adv[t] = last as f32;
+        }
+    }
+    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, ret)
+}
+
+/// Solves A x = b for symmetric positive definite A given as a product `av`.
+pub fn conjugate_gradient(
+    mut av: impl FnMut(&[f32]) -> Vec<f32>,
+    b: &[f32],
+    iters: usize,
+) -> (Vec<f32>, f64) {
+    let mut x = vec![0.0f32; b.len()];
+    let mut r = b.to_vec();
+    let mut p = b.to_vec();
+    let mut rr = f64::from(dot(&r, &r));
+    let bb = rr.max(1e-30);
+    for _ in 0..iters {
+        if rr < 1e-20 {
+            break;
+        }
+        let ap = av(&p);
+        let alpha = rr / f64::from(dot(&p, &ap)).max(1e-30);
+        for i in 0..x.len() {
+            x[i] += (alpha as f32) * p[i];
+            r[i] -= (alpha as f32) * ap[i];
+        }
+        let rr_new = f64::from(dot(&r, &r));
+        let beta = rr_new / rr;
+        for i in 0..p.len() {
+            p[i] = r[i] + (beta as f32) * p[i];
+        }
+        rr = rr_new;
+    }
+    (x, (rr / bb).sqrt())
+}
+
+/// Policy, value network and value optimiser: the state TRPO updates.
+#[derive(Clone)]
+pub struct Trpo {
+    /// The policy π_θ.
+    pub policy: Policy,
+    /// The value network V_φ (obs → 1).
+    pub value: Mlp,
+    /// Adam state of the value network.
+    pub value_opt: Adam,
+    /// Hyper-parameters.
+    pub cfg: TrpoConfig,
+}
+
+impl Trpo {
+    /// Wraps a policy and value net.
+    pub fn new(policy: Policy, value: Mlp, cfg: TrpoConfig) -> Self {
+        let value_opt = Adam::new(value.num_params(), cfg.vf_lr);
+        Self {
+            policy,
+            value,
+            value_opt,
+            cfg,
+        }
+    }
+
+    /// One TRPO update on `batch` with per-row `rewards`; `norm` is the snapshot the actors used.
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        rewards: &[f32],
+        norm: &ObsNormalizer,
+        rng: &mut impl Rng,
+    ) -> TrpoStats {
+        let cfg = self.cfg.clone();
+        let n = batch.len();
+        let od = batch.obs_dim;
+        let mut stats = TrpoStats::default();
+
+        // 1. Normalised observations.
+        let obs = norm.apply_strided(&batch.obs, od, 0, n);
+        let next_obs = norm.apply_strided(&batch.next_obs, od, 0, n);
+
+        // 2. Values and GAE.
+        let values = self.value.forward(&obs, n);
+        let next_values = self.value.forward(&next_obs, n);
+        let (mut adv, returns) = gae(
+            batch,
+            rewards,
+            &values,
+            &next_values,
+            cfg.gamma,
+            cfg.gae_lambda,
+        );
+        stats.value_loss = mse(&values, &returns);
+        stats.explained_variance = explained_variance(&values, &returns);
+
+        // 3. Advantage normalisation.
+        if cfg.normalize_advantage && n > 1 {
+            let m = adv.iter().map(|&a| f64::from(a)).sum::<f64>() / n as f64;
+            let s =
+                (adv.iter().map(|&a| (f64::from(a) - m).powi(2)).sum::<f64>() / n as f64).sqrt();
+            adv.iter_mut()
+                .for_each(|a| *a = ((f64::from(*a) - m) / (s + 1e-8)) as f32);
+        }
+
+        // 4. Surrogate gradient at θ_old; the learner recomputes log π_old itself (the actor's
+        //    values only check that the batch really is on-policy).
+        let old_out = self.policy.dist_params(&obs, n);
+        let old_log_std = self.policy.log_std.clone();
+        let old_logp = self.policy.log_prob_from(&old_out, &batch.actions, n);
+        stats.logp_mismatch = old_logp
+            .iter()
+            .zip(&batch.actor_logp)
+            .map(|(a, b)| f64::from((a - b).abs()))
+            .fold(0.0, f64::max);
+        stats.entropy = f64::from(self.policy.entropy(&obs, n));
+        let (l_old, g) = self
+            .policy
+            .surrogate(&obs, &batch.actions, &adv, &old_logp, n);
+        stats.surrogate_old = l_old;
+
+        // 5. Conjugate gradient with exact Fisher-vector products on a subsample.
+        let m = ((n as f64 * cfg.fvp_subsample).ceil() as usize).clamp(1, n);
+        let fvp_obs = if m < n {
+            let mut idx: Vec<usize> = (0..n).collect();
+            idx.shuffle(rng);
+            let mut o = Vec::with_capacity(m * od);
+            for &i in &idx[..m] {
+                o.extend_from_slice(&obs[i * od..(i + 1) * od]);
+            }
+            o
+        } else {
+            obs.clone()
+        };
+        let damping = cfg.cg_damping as f32;
+        let policy = &self.policy;
+        let fvp = |v: &[f32]| {
+            let mut f = policy.fisher_vector_product(&fvp_obs, m, v);
+            f.iter_mut().zip(v).for_each(|(f, v)| *f += damping * v);
+            f
+        };
+        let (x, resid) = conjugate_gradient(fvp, &g, cfg.cg_iters);
+        stats.cg_residual = resid;
+
+        // 6. Scale to the trust region and line-search.
+        let fx = fvp_full(&self.policy, &fvp_obs, m, &x, damping);
+        let shs = 0.5 * f64::from(dot(&x, &fx));
+        let theta_old = self.policy.params();
+        if shs.is_finite() && shs > 0.0 {
+            let beta = (cfg.max_kl / shs).sqrt();
+            let mut frac = 1.0f64;
+            let mut candidate = self.policy.clone();
+            for trial in 1..=cfg.line_search_steps {
+                stats.line_search_trials = trial;
+                let theta: Vec<f32> = theta_old
+                    .iter()
+                    .zip(&x)
+                    .map(|(t, d)| t + (frac * beta) as f32 * d)
+                    .collect();
+                candidate.set_params(&theta).expect("same shape");
+                let kl = candidate.kl_from(&old_out, &old_log_std, &obs, n);
+                let (l_new, _) =
+                    surrogate_value(&candidate, &obs, &batch.actions, &adv, &old_logp, n);
+                if kl.is_finite() && kl <= cfg.max_kl && l_new > l_old {
+                    self.policy = candidate;
+                    stats.kl = kl;
+                    stats.surrogate_new = l_new;
+                    stats.step_fraction = frac;
+                    break;
+                }
+                frac *= cfg.line_search_shrink;
+            }
+        }
+        if stats.step_fraction == 0.0 {
+            stats.surrogate_new = l_old;
+        }
+
+        // 7. Value regression.
+        let mut idx: Vec<usize> = (0..n).collect();
+        let mb = cfg.vf_minibatch.min(n);
+        let mut xb = Vec::with_capacity(mb * od);
+        let mut params = self.value.params();
+        for _ in 0..cfg.vf_epochs {
+            idx.shuffle(rng);
+            for chunk in idx.chunks(mb) {
+                xb.clear();
+                for &i in chunk {
+                    xb.extend_from_slice(&obs[i * od..(i + 1) * od]);
+                }
+                let b = chunk.len();
+                let pred = self.value.forward(&xb, b);
+                let g_out: Vec<f32> = chunk
+                    .iter()
+                    .zip(&pred)
+                    .map(|(&i, &p)| 2.0 * (p - returns[i]) / b as f32)
+                    .collect();
+                let grads = self.value.vjp(&xb, b, &g_out).grad_params;
+                self.value_opt.step(&mut params, &grads);
+                self.value.set_params(&params).expect("same shape");
+            }
+        }
+        stats
+    }
+}
+
+fn fvp_full(policy: &Policy, obs: &[f32], m: usize, v: &[f32], damping: f32) -> Vec<f32> {
+    let mut f = policy.fisher_vector_product(obs, m, v);
+    f.iter_mut().zip(v).for_each(|(f, v)| *f += damping * v);
+    f
+}
+
+fn surrogate_value(
+    p: &Policy,
+    obs: &[f32],
+    actions: &[f32],
+    adv: &[f32],
+    old_logp: &[f32],
+    n: usize,
+) -> (f64, ()) {
+    let logp = p.log_prob(obs, actions, n);
+    let s: f64 = logp
+        .iter()
+        .zip(old_logp)
+        .zip(adv)
+        .map(|((l, o), a)| f64::from((l - o).exp() * a))
+        .sum();
+    (s / n as f64, ())
+}
+
+fn mse(pred: &[f32], target: &[f32]) -> f64 {
+    pred.iter()
+        .zip(target)
+        .map(|(p, t)| f64::from(p - t).powi(2))
+        .sum::<f64>()
+        / pred.len().max(1) as f64
+}
+
+fn explained_variance(pred: &[f32], target: &[f32]) -> f64 {
+    let n = target.len().max(1) as f64;
+    let mt = target.iter().map(|&t| f64::from(t)).sum::<f64>() / n;
+    let vt = target
+        .iter()
+        .map(|&t| (f64::from(t) - mt).powi(2))
+        .sum::<f64>()
+        / n;
+    let resid: Vec<f64> = pred
+        .iter()
+        .zip(target)
+        .map(|(p, t)| f64::from(t - p))
+        .collect();
+    let mr = resid.iter().sum::<f64>() / n;
+    let vr = resid.iter().map(|r| (r - mr).powi(2)).sum::<f64>() / n;
+    if vt == 0.0 {
+        f64::NAN
+    } else {
+        1.0 - vr / vt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rollout::Segment;
+
+    fn batch(term: &[bool], trunc: &[bool], segs: &[(usize, usize)]) -> Batch {
+        Batch {
+            obs_dim: 1,
+            act_dim: 1,
+            terminated: term.to_vec(),
+            truncated: trunc.to_vec(),
+            segments: segs
+                .iter()
+                .map(|&(start, len)| Segment { start, len })
+                .collect(),
+            ..Batch::default()
+        }
+    }
+
+    #[test]
+    fn gae_bootstraps_on_truncation_only() {
+        // Row 1 terminates, row 3 is truncated, row 4 ends the segment mid-episode.
+        let b = batch(
+            &[false, true, false, false, false],
+            &[false, false, false, true, false],
+            &[(0, 5)],
+        );
+        let r = [1.0f32; 5];
+        let v = [0.0f32; 5];
+        let nv = [10.0f32; 5];
+        let (adv, ret) = gae(&b, &r, &v, &nv, 0.5, 1.0);
+        // Terminal: no bootstrap.
+        assert_eq!(adv[1], 1.0);
+        // Truncated: bootstraps from V(final obs) = 10.
+        assert_eq!(adv[3], 1.0 + 0.5 * 10.0);
+        // Segment end: bootstraps too.
+        assert_eq!(adv[4], 6.0);
+        // Row 0 chains into row 1 (same episode): δ0 = 1 + 0.5·10, + 0.5·adv1.
+        assert_eq!(adv[0], 6.0 + 0.5 * 1.0);
+        // Row 2 chains into row 3.
+        assert_eq!(adv[2], 6.0 + 0.5 * 6.0);
+        assert_eq!(ret, adv);
+    }
+
+    #[test]
+    fn gae_never_crosses_segments() {
+        let b = batch(&[false; 4], &[false; 4], &[(0, 2), (2, 2)]);
+        let (adv, _) = gae(&b, &[1.0; 4], &[0.0; 4], &[0.0; 4], 1.0, 1.0);
+        assert_eq!(adv, vec![2.0, 1.0, 2.0, 1.0]);
+    }
+
+    #[test]
+    fn conjugate_gradient_solves_spd_system() {
+        let a = [[4.0f32, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]];
+        let b = [1.0f32, 2.0, 3.0];
+        let (x, res) = conjugate_gradient(
+            |v| {
+                (0..3)
+                    .map(|i| (0..3).map(|j| a[i][j] * v[j]).sum())
+                    .collect()
+            },
+            &b,
+            10,
+        );
+        assert!(res < 1e-5, "{res}");
+        for i in 0..3 {
+            let ax: f32 = (0..3).map(|j| a[i][j] * x[j]).sum();
+            assert!((ax - b[i]).abs() < 1e-4);
+        }
+    }
+}

@@ -1,0 +1,122 @@
+//! Bad input gives a one-line error naming the problem and a non-zero exit, never a panic.
+
+use std::time::Duration;
+
+use dail_tests::{run_dail, scratch, show};
+
+fn expect_error(args: &[&str], needle: &str) {
+    let out = run_dail(args, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure: {}", show(&out));
+    assert!(
+        !stderr.contains("panicked") && !stderr.contains("RUST_BACKTRACE"),
+        "panic: {}",
+        show(&out)
+    );
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line expected: {}", show(&out));
+    assert!(
+        lines[0].contains(needle),
+        "error should name '{needle}': {}",
+        show(&out)
+    );
+}
+
+#[test]
+fn unknown_task() {
+    expect_error(&["train", "--task", "walker", "--algo", "trpo"], "walker");
+}
+
+#[test]
+fn unknown_algo() {
+    expect_error(&["train", "--task", "cartpole", "--algo", "ppo9"], "ppo9");
+}
+
+#[test]
+fn zero_actors() {
+    expect_error(&["train", "--task", "cartpole", "--actors", "0"], "actors");
+}
+
+#[test]
+fn non_numeric_actors() {
+    expect_error(
+        &["train", "--task", "cartpole", "--actors", "two"],
+        "--actors",
+    );
+}
+
+#[test]
+fn missing_config_file() {
+    expect_error(
+        &["train", "--config", "/nonexistent/dail.toml"],
+        "/nonexistent/dail.toml",
+    );
+}
+
+#[test]
+fn unknown_config_key() {
+    let dir = scratch("unknown-key");
+    let cfg = dir.join("c.toml");
+    std::fs::write(&cfg, "task = \"cartpole\"\n[trpo]\nmax_kll = 0.01\n").unwrap();
+    expect_error(&["train", "--config", cfg.to_str().unwrap()], "max_kll");
+}
+
+#[test]
+fn wrong_value_type_in_config() {
+    let dir = scratch("wrong-type");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"cartpole\"\n[trpo]\nbatch_steps = \"many\"\n",
+    )
+    .unwrap();
+    expect_error(&["train", "--config", cfg.to_str().unwrap()], "batch_steps");
+}
+
+#[test]
+fn missing_run_directory() {
+    expect_error(
+        &["eval", "--run", "/nonexistent/run", "--episodes", "3"],
+        "/nonexistent/run",
+    );
+}
+
+#[test]
+fn wrong_length_init_state() {
+    let dir = scratch("init-state");
+    let acts = dir.join("a.txt");
+    std::fs::write(&acts, "0\n1\n").unwrap();
+    expect_error(
+        &[
+            "env",
+            "replay",
+            "--env",
+            "CartPole-v1",
+            "--init-state",
+            "[0.0, 0.1]",
+            "--actions",
+            acts.to_str().unwrap(),
+        ],
+        "4",
+    );
+}
+
+#[test]
+fn unknown_env_id() {
+    let dir = scratch("env-id");
+    let acts = dir.join("a.txt");
+    std::fs::write(&acts, "0\n").unwrap();
+    expect_error(
+        &[
+            "env",
+            "replay",
+            "--env",
+            "MountainCar-v0",
+            "--init-state",
+            "[0,0]",
+            "--actions",
+            acts.to_str().unwrap(),
+        ],
+        "MountainCar-v0",
+    );
+}

@@ -1,0 +1,4 @@
+//! Integration tests: every module launches the real `dail` binary.
+mod bad_input;
+mod env_replay;
+mod train;

@@ -1,0 +1,131 @@
+//! Training through the real processes: one learner and two actors over iceoryx2.
+
+use std::time::Duration;
+
+use dail_tests::{read_json, run_dail, scratch, show};
+
+/// TRPO on CartPole-v1 with two actor processes reaches the 475 threshold, `dail eval`
+/// re-evaluates the saved policy, and every run file is there.
+#[test]
+fn trpo_cartpole_two_actors_reaches_threshold() {
+    let dir = scratch("train-cartpole");
+    let run = dir.join("run");
+    let out = run_dail(
+        &[
+            "train",
+            "--task",
+            "cartpole",
+            "--algo",
+            "trpo",
+            "--actors",
+            "2",
+            "--seed",
+            "0",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(900),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "final_policy.json",
+        "summary.json",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing: {}", show(&out));
+    }
+    let s = read_json(&run.join("summary.json"));
+    for key in [
+        "task",
+        "algo",
+        "seed",
+        "actors",
+        "env_steps",
+        "wall_seconds",
+        "eval_mean",
+        "eval_std",
+        "eval_episodes",
+    ] {
+        assert!(!s[key].is_null(), "summary lacks {key}: {s}");
+    }
+    assert_eq!(s["actors"], 2);
+    assert_eq!(s["eval_episodes"], 100);
+    let mean = s["eval_mean"].as_f64().unwrap();
+    assert!(mean >= 475.0, "eval mean {mean} < 475: {s}");
+    assert_eq!(
+        s["stale_fragments"], 0,
+        "the synchronous protocol drops nothing: {s}"
+    );
+
+    let ev = run_dail(
+        &[
+            "eval",
+            "--run",
+            run.to_str().unwrap(),
+            "--episodes",
+            "100",
+            "--json",
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(ev.status.success(), "{}", show(&ev));
+    let e: serde_json::Value = serde_json::from_slice(&ev.stdout).expect("JSON from dail eval");
+    assert_eq!(e["eval_episodes"], 100);
+    // Same policy, same evaluation seed: the same number.
+    assert_eq!(e["eval_mean"].as_f64().unwrap(), mean);
+
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let recs: Vec<serde_json::Value> = metrics
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(!recs.is_empty());
+    for r in &recs {
+        assert!(
+            r["debug/logp_mismatch"].as_f64().unwrap() < 1e-3,
+            "actor and learner disagree on log π: {r}"
+        );
+    }
+}
+
+/// Actors that keep collecting past their quota send fragments of superseded policy versions;
+/// the learner drops and counts them, and training still works.
+#[test]
+fn stale_policy_fragments_are_dropped() {
+    let dir = scratch("train-stale");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"cartpole\"\nactors = 2\n[actor]\nwait_for_weights = false\nfragment_steps = 32\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\n",
+    )
+    .unwrap();
+    let run = dir.join("run");
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(600),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let s = read_json(&run.join("summary.json"));
+    assert!(
+        s["stale_fragments"].as_u64().unwrap() > 0,
+        "no stale fragment seen: {s}"
+    );
+    assert!(
+        s["env_steps"].as_u64().unwrap() > s["env_steps_trained"].as_u64().unwrap(),
+        "{s}"
+    );
+    assert!(s["updates"].as_u64().unwrap() >= 4, "{s}");
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    for l in metrics.lines() {
+        let r: serde_json::Value = serde_json::from_str(l).unwrap();
+        // Every row that entered an update was produced by the version being updated.
+        assert!(r["debug/logp_mismatch"].as_f64().unwrap() < 1e-3, "{r}");
+    }
+}
