@@ -48,7 +48,8 @@ pub struct RunConfig {
     pub eval_every_steps: u64,
     /// Episodes per evaluation during training.
     pub eval_episodes: usize,
-    /// Stop as soon as a training-time evaluation reaches this mean return (`None`: never stop early).
+    /// Stop as soon as a training-time evaluation reaches this mean return and a confirmation
+    /// over `final_eval_episodes` fresh episodes does too (absent: never stop early).
     pub target_return: Option<f64>,
     /// Episodes of the final deterministic evaluation written to `summary.json`.
     pub final_eval_episodes: usize,
@@ -193,8 +194,8 @@ impl Default for TrpoConfig {
             line_search_steps: 10,
             line_search_shrink: 0.8,
             normalize_advantage: true,
-            vf_lr: 1e-3,
-            vf_epochs: 10,
+            vf_lr: 3e-3,
+            vf_epochs: 30,
             vf_minibatch: 128,
             fvp_subsample: 1.0,
         }

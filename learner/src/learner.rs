@@ -58,6 +58,7 @@ struct Counters {
     stale_fragments: u64,
     rejected_fragments: u64,
     lost_fragments: u64,
+    surplus_fragments: u64,
 }
 
 /// The learner of one run.
@@ -223,6 +224,7 @@ impl<S: Service> Learner<S> {
 
         // Fragments: keep the current version only.
         let mut progressed = false;
+        let batch_cap = self.cfg.trpo.batch_steps;
         let (version, batch, actors, counters) = (
             self.version,
             &mut self.batch,
@@ -252,6 +254,14 @@ impl<S: Service> Learner<S> {
             a.next_seq = Some(h.seq + 1);
             if h.policy_version != version {
                 counters.stale_fragments += 1;
+                return;
+            }
+            if batch.len() >= batch_cap {
+                // Throughput mode sends more than the quota; the batch size stays fixed.
+                counters.surplus_fragments += 1;
+                if h.last_of_version != 0 {
+                    a.done_version = Some(version);
+                }
                 return;
             }
             if !batch.push_fragment(h, rows) {
@@ -356,7 +366,18 @@ impl<S: Service> Learner<S> {
             }
             let r = self.evaluate(self.cfg.run.eval_episodes, mix(self.counters.updates))?;
             if let Some(target) = self.cfg.run.target_return {
-                if r.mean >= target && self.reached.is_none() {
+                // A short evaluation that passes is confirmed on `final_eval_episodes` fresh
+                // episodes before training stops, so a lucky handful never ends a run.
+                let confirmed = r.mean >= target
+                    && (self.cfg.run.final_eval_episodes <= r.episodes
+                        || self
+                            .evaluate(
+                                self.cfg.run.final_eval_episodes,
+                                mix(!self.counters.updates),
+                            )?
+                            .mean
+                            >= target);
+                if confirmed && self.reached.is_none() {
                     self.reached = Some((
                         self.counters.env_steps_trained,
                         self.start.elapsed().as_secs_f64(),
@@ -393,6 +414,7 @@ impl<S: Service> Learner<S> {
             "transport/stale_fragments": self.counters.stale_fragments,
             "transport/rejected_fragments": self.counters.rejected_fragments,
             "transport/lost_fragments": self.counters.lost_fragments,
+            "transport/surplus_fragments": self.counters.surplus_fragments,
             "transport/live_actors": self.live_actors(),
         });
         if let Some(m) = ep_mean {
