@@ -287,6 +287,7 @@ impl<S: Service> ActorWorker<S> {
                     let next = &mut row[l.next_obs()..l.next_obs() + od];
                     let step = envs[e].step(act, next)?;
                     ep_return[e] += step.reward;
+                    row[l.episode_step()] = ep_len[e] as f32;
                     ep_len[e] += 1;
                     row[l.logp()] = scratch_logp[e];
                     row[l.reward()] = step.reward as f32;

@@ -212,39 +212,93 @@ impl Default for TransportConfig {
     }
 }
 
-/// Tasks this build knows, with their learner-domain Gymnasium id.
-pub const TASKS: [(&str, &str); 3] = [
-    ("cartpole", "CartPole-v1"),
-    ("acrobot", "Acrobot-v1"),
-    ("pendulum", "Pendulum-v1"),
+/// A task: demonstrations come from the expert domain, the policy acts in the learner domain.
+/// Single-domain tasks (RL baselines, same-domain imitation) have both domains equal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Task {
+    /// Name used by `--task`.
+    pub name: &'static str,
+    /// Gymnasium id of the expert domain (where demonstrations come from).
+    pub expert_env: &'static str,
+    /// Gymnasium id of the learner domain (where the policy is trained and evaluated).
+    pub learner_env: &'static str,
+}
+
+/// Tasks this build knows (paper §5.1.1, plus single-domain tasks and `acrobot-pendulum`).
+pub const TASKS: [Task; 7] = [
+    Task {
+        name: "cartpole",
+        expert_env: "CartPole-v1",
+        learner_env: "CartPole-v1",
+    },
+    Task {
+        name: "acrobot",
+        expert_env: "Acrobot-v1",
+        learner_env: "Acrobot-v1",
+    },
+    Task {
+        name: "pendulum",
+        expert_env: "Pendulum-v1",
+        learner_env: "Pendulum-v1",
+    },
+    Task {
+        name: "pendulum-acrobot",
+        expert_env: "Pendulum-v1",
+        learner_env: "Acrobot-v1",
+    },
+    Task {
+        name: "pendulum-cartpole",
+        expert_env: "Pendulum-v1",
+        learner_env: "CartPole-v1",
+    },
+    Task {
+        name: "acrobot-cartpole",
+        expert_env: "Acrobot-v1",
+        learner_env: "CartPole-v1",
+    },
+    Task {
+        name: "acrobot-pendulum",
+        expert_env: "Acrobot-v1",
+        learner_env: "Pendulum-v1",
+    },
 ];
 
 /// Algorithms this build knows.
 pub const ALGOS: [&str; 1] = ["trpo"];
 
+/// Looks a task up by name.
+pub fn task(name: &str) -> Result<Task, CommonError> {
+    TASKS
+        .iter()
+        .copied()
+        .find(|t| t.name == name)
+        .ok_or_else(|| unknown("task", name, &TASKS.map(|t| t.name)))
+}
+
 impl Config {
-    /// The defaults tuned for `task` (before any user file is applied).
-    pub fn for_task(task: &str) -> Result<Self, CommonError> {
+    /// The defaults tuned for `task` (before any user file is applied): TRPO settings and the
+    /// solved threshold follow the learner-domain environment.
+    pub fn for_task(name: &str) -> Result<Self, CommonError> {
+        let t = task(name)?;
         let mut c = Config {
-            task: task.to_string(),
+            task: name.to_string(),
             ..Config::default()
         };
-        match task {
-            "cartpole" => {
+        match t.learner_env {
+            "CartPole-v1" => {
                 c.trpo.batch_steps = 1024;
                 c.run.target_return = Some(475.0);
             }
-            "acrobot" => {
+            "Acrobot-v1" => {
                 c.trpo.batch_steps = 2048;
                 c.run.target_return = Some(-100.0);
             }
-            "pendulum" => {
+            _ => {
                 c.trpo.batch_steps = 2048;
                 c.trpo.gamma = 0.9;
                 c.trpo.gae_lambda = 0.95;
                 c.run.target_return = Some(-200.0);
             }
-            other => return Err(unknown("task", other, &TASKS.map(|t| t.0))),
         }
         Ok(c)
     }
@@ -295,20 +349,24 @@ impl Config {
         toml::to_string_pretty(self).expect("config serialises")
     }
 
+    /// The task (validated).
+    pub fn task_spec(&self) -> Task {
+        task(&self.task).expect("validated task")
+    }
+
     /// Gymnasium id of the learner-domain environment.
     pub fn env_id(&self) -> &'static str {
-        TASKS
-            .iter()
-            .find(|(t, _)| *t == self.task)
-            .map(|(_, id)| *id)
-            .expect("validated task")
+        self.task_spec().learner_env
+    }
+
+    /// Gymnasium id of the expert-domain environment.
+    pub fn expert_env_id(&self) -> &'static str {
+        self.task_spec().expert_env
     }
 
     /// Checks every value range; the error names the key.
     pub fn validate(&self) -> Result<(), CommonError> {
-        if !TASKS.iter().any(|(t, _)| *t == self.task) {
-            return Err(unknown("task", &self.task, &TASKS.map(|t| t.0)));
-        }
+        task(&self.task)?;
         if !ALGOS.contains(&self.algo.as_str()) {
             return Err(unknown("algo", &self.algo, &ALGOS));
         }
@@ -429,8 +487,8 @@ mod tests {
 
     #[test]
     fn defaults_validate_for_every_task() {
-        for (t, _) in TASKS {
-            Config::for_task(t).unwrap().validate().unwrap();
+        for t in TASKS {
+            Config::for_task(t.name).unwrap().validate().unwrap();
         }
     }
 

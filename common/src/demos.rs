@@ -5,13 +5,13 @@
 //!
 //! - `<stem>.npz` — a plain (uncompressed, as `numpy.savez` writes) zip of `.npy` arrays:
 //!
-//!   | key               | dtype | shape           | meaning                                        |
-//!   |-------------------|-------|-----------------|------------------------------------------------|
-//!   | `observations`    | `<f4` | `(rows, obs_dim)` | observation of each step, C order             |
-//!   | `actions`         | `<f4` | `(rows, act_dim)` | action taken; discrete: the index as a float (`act_dim` = 1) |
-//!   | `rewards`         | `<f4` | `(rows,)`       | reward received for that step                  |
-//!   | `episode_starts`  | `<i8` | `(E,)`          | first row of each episode                      |
-//!   | `episode_lengths` | `<i8` | `(E,)`          | number of rows of each episode                 |
+//!   | key               | dtype | shape             | meaning                                   |
+//!   |-------------------|-------|-------------------|-------------------------------------------|
+//!   | `observations`    | `<f4` | `(rows, obs_dim)` | observation of each step                  |
+//!   | `actions`         | `<f4` | `(rows, act_dim)` | action taken; discrete: its index (`act_dim` = 1) |
+//!   | `rewards`         | `<f4` | `(rows,)`         | reward received for that step             |
+//!   | `episode_starts`  | `<i8` | `(E,)`            | first row of each episode                 |
+//!   | `episode_lengths` | `<i8` | `(E,)`            | number of rows of each episode            |
 //!
 //!   Episodes are stored one after the other, so row `episode_starts[i] + t` is step `t` of
 //!   episode `i`. Any further arrays in the archive are ignored by the loader.
@@ -61,11 +61,16 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Dimension, OwnedRepr};
-use ndarray_npy::{NpzReader, NpzWriter, ReadableElement};
+use ndarray_npy::{NpzReader, NpzWriter, ReadNpyError, ReadNpzError, ReadableElement};
 use serde::{Deserialize, Serialize};
 
 /// Version of the demonstration format (arrays and metadata keys). Bump on any change.
 pub const FORMAT_VERSION: u32 = 1;
+
+/// numpy dtype of `observations`, `actions` and `rewards` (as written in error messages).
+const F4: &str = "'<f4' (float32)";
+/// numpy dtype of `episode_starts` and `episode_lengths` (as written in error messages).
+const I8: &str = "'<i8' (int64)";
 
 /// Key of the observations array in the `.npz`.
 pub const KEY_OBSERVATIONS: &str = "observations";
@@ -83,12 +88,12 @@ pub const KEY_EPISODE_LENGTHS: &str = "episode_lengths";
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
     /// The demonstration file or its metadata file does not exist.
-    #[error("{}: {what} not found", path.display())]
+    #[error("{}: {msg}", path.display())]
     NotFound {
         /// The missing file.
         path: PathBuf,
-        /// Which file it is, and where it was expected.
-        what: String,
+        /// Which file was not found, and where it was expected.
+        msg: String,
     },
     /// A file could not be read or written for another reason than its absence.
     #[error("{}: {msg}", path.display())]
@@ -98,7 +103,7 @@ pub enum DemoError {
         /// What was being done and the OS error.
         msg: String,
     },
-    /// The `.npz` is not a readable archive of `.npy` arrays (truncated, corrupt, wrong dtype).
+    /// The `.npz` is not a readable archive of `.npy` arrays (truncated or corrupt).
     #[error("{}: corrupt or truncated npz: {msg}", path.display())]
     Corrupt {
         /// The `.npz` file.
@@ -114,7 +119,8 @@ pub enum DemoError {
         /// What is wrong, naming the key.
         msg: String,
     },
-    /// The demonstrations break a rule of the format (sizes, episode offsets, values).
+    /// The demonstrations break a rule of the format (dtypes, shapes, sizes, episode offsets,
+    /// values, a compressed archive).
     #[error("{}: invalid demonstrations: {msg}", path.display())]
     Invalid {
         /// The file the demonstrations came from or were to be written to.
@@ -135,7 +141,7 @@ pub enum DemoError {
 /// Joins the lines of an underlying error message so every [`DemoError`] stays on one line.
 fn one_line(msg: impl std::fmt::Display) -> String {
     msg.to_string()
-        .split(|c: char| c == '\n' || c == '\r')
+        .split(['\n', '\r'])
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .collect::<Vec<_>>()
@@ -386,7 +392,7 @@ impl Demos {
         if self.episodes() == 0 {
             return Err(invalid(path, "empty: no episodes"));
         }
-        if self.observations.len() % m.obs_dim != 0 {
+        if !self.observations.len().is_multiple_of(m.obs_dim) {
             return Err(invalid(
                 path,
                 format!(
@@ -552,8 +558,8 @@ impl Demos {
         let shape_err = |e: ndarray::ShapeError| invalid(path, format!("array shape: {e}"));
         let obs = ArrayView2::from_shape((rows, self.meta.obs_dim), &self.observations)
             .map_err(shape_err)?;
-        let act = ArrayView2::from_shape((rows, self.meta.act_dim), &self.actions)
-            .map_err(shape_err)?;
+        let act =
+            ArrayView2::from_shape((rows, self.meta.act_dim), &self.actions).map_err(shape_err)?;
         let rew = ArrayView1::from(&self.rewards[..]);
         let starts = ArrayView1::from(&self.episode_starts[..]);
         let lengths = ArrayView1::from(&self.episode_lengths[..]);
@@ -603,7 +609,7 @@ impl Demos {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
                 return Err(DemoError::NotFound {
                     path: path.to_path_buf(),
-                    what: "demonstration file".to_string(),
+                    msg: "demonstration file not found".to_string(),
                 })
             }
             Err(e) => return Err(io_error(path, "read the demonstration file", e)),
@@ -617,10 +623,8 @@ impl Demos {
             msg: one_line(msg),
         };
         let mut npz = NpzReader::new(BufReader::new(file))
-            .map_err(|e| corrupt(format!("not a readable zip archive ({e})")))?;
-        let names = npz
-            .names()
-            .map_err(|e| corrupt(format!("cannot list the arrays ({e})")))?;
+            .map_err(|e| corrupt(format!("not a complete zip archive ({e})")))?;
+        let names = npz.names().map_err(|e| npz_error(path, None, "", e))?;
         for key in [
             KEY_OBSERVATIONS,
             KEY_ACTIONS,
@@ -631,15 +635,18 @@ impl Demos {
             if !names.iter().any(|n| n == key) {
                 return Err(invalid(
                     path,
-                    format!("missing array `{key}` (the file holds: {})", names.join(", ")),
+                    format!(
+                        "missing array `{key}` (the file holds: {})",
+                        names.join(", ")
+                    ),
                 ));
             }
         }
-        let obs: Array2<f32> = read_array(&mut npz, path, KEY_OBSERVATIONS)?;
-        let act: Array2<f32> = read_array(&mut npz, path, KEY_ACTIONS)?;
-        let rew: Array1<f32> = read_array(&mut npz, path, KEY_REWARDS)?;
-        let starts: Array1<i64> = read_array(&mut npz, path, KEY_EPISODE_STARTS)?;
-        let lengths: Array1<i64> = read_array(&mut npz, path, KEY_EPISODE_LENGTHS)?;
+        let obs: Array2<f32> = read_array(&mut npz, path, KEY_OBSERVATIONS, F4)?;
+        let act: Array2<f32> = read_array(&mut npz, path, KEY_ACTIONS, F4)?;
+        let rew: Array1<f32> = read_array(&mut npz, path, KEY_REWARDS, F4)?;
+        let starts: Array1<i64> = read_array(&mut npz, path, KEY_EPISODE_STARTS, I8)?;
+        let lengths: Array1<i64> = read_array(&mut npz, path, KEY_EPISODE_LENGTHS, I8)?;
 
         if obs.ncols() != meta.obs_dim {
             return Err(invalid(
@@ -693,8 +700,8 @@ fn read_meta(path: &Path) -> Result<DemoMeta, DemoError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(DemoError::NotFound {
                 path: mpath,
-                what: format!(
-                    "metadata file (expected beside {} as <stem>.json)",
+                msg: format!(
+                    "metadata file not found (it belongs beside {} as <stem>.json)",
                     path.display()
                 ),
             })
@@ -707,7 +714,10 @@ fn read_meta(path: &Path) -> Result<DemoMeta, DemoError> {
     };
     let value: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON: {e}")))?;
-    match value.get("format_version").and_then(serde_json::Value::as_u64) {
+    match value
+        .get("format_version")
+        .and_then(serde_json::Value::as_u64)
+    {
         Some(v) if v == u64::from(FORMAT_VERSION) => {}
         Some(v) => {
             return Err(bad(format!(
@@ -719,30 +729,48 @@ fn read_meta(path: &Path) -> Result<DemoMeta, DemoError> {
     serde_json::from_value(value).map_err(|e| bad(e.to_string()))
 }
 
-/// Reads array `key` of `npz` as element type `A` and dimension `D`.
+/// Maps an error of the npz reader on array `key` (or on the archive, `key` = `None`) to a
+/// [`DemoError`]: a wrong dtype or rank, a compressed archive, or else a corrupt one.
+fn npz_error(path: &Path, key: Option<&str>, dtype: &str, err: ReadNpzError) -> DemoError {
+    let what = key.map_or_else(|| "the archive".to_string(), |k| format!("array `{k}`"));
+    match err {
+        ReadNpzError::Npy(ReadNpyError::WrongDescriptor(desc)) => {
+            invalid(path, format!("{what} has dtype {desc}, expected {dtype}"))
+        }
+        ReadNpzError::Npy(ReadNpyError::WrongNdim(expected, actual)) => invalid(
+            path,
+            format!(
+                "{what} has {actual} dimensions, expected {}",
+                expected.map_or_else(|| "another number".to_string(), |n| n.to_string())
+            ),
+        ),
+        err if err.to_string().contains("Compression method not supported") => invalid(
+            path,
+            format!(
+                "{what} is compressed, which this reader does not support: write the file \
+                 with numpy.savez, not numpy.savez_compressed ({err})"
+            ),
+        ),
+        err => DemoError::Corrupt {
+            path: path.to_path_buf(),
+            msg: one_line(format!("cannot read {what}: {err}")),
+        },
+    }
+}
+
+/// Reads array `key` of `npz` as element type `A` (numpy dtype `dtype`) and dimension `D`.
 fn read_array<A, D>(
     npz: &mut NpzReader<BufReader<File>>,
     path: &Path,
     key: &str,
+    dtype: &str,
 ) -> Result<ndarray::ArrayBase<OwnedRepr<A>, D>, DemoError>
 where
     A: ReadableElement,
     D: Dimension,
 {
-    npz.by_name(key).map_err(|e| {
-        let dtype = match D::NDIM {
-            Some(2) => format!("{}, 2-D", std::any::type_name::<A>()),
-            _ => format!("{}, 1-D", std::any::type_name::<A>()),
-        };
-        let mut msg = format!("cannot read array `{key}` (expected {dtype}): {e}");
-        if msg.contains("not supported") {
-            msg.push_str(" (write it with numpy.savez, not savez_compressed)");
-        }
-        DemoError::Corrupt {
-            path: path.to_path_buf(),
-            msg: one_line(msg),
-        }
-    })
+    npz.by_name(key)
+        .map_err(|e| npz_error(path, Some(key), dtype, e))
 }
 
 /// The elements of `a` in logical (row-major) order, without a copy when already so laid out.
@@ -804,6 +832,9 @@ fn write_atomically(
 mod tests {
     use super::*;
     use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// A change that breaks a valid demonstration set.
+    type Spoil = fn(&mut Demos);
 
     /// A unique temporary directory, removed on drop.
     struct TempDir(PathBuf);
@@ -973,7 +1004,10 @@ mod tests {
             ..expect_of(&d)
         };
         let msg = load_err(&path, &expect);
-        assert_has(&msg, &["d.npz", "`observations` has shape [9, 3]", "obs_dim 4"]);
+        assert_has(
+            &msg,
+            &["d.npz", "`observations` has shape [9, 3]", "obs_dim 4"],
+        );
     }
 
     #[test]
@@ -999,7 +1033,7 @@ mod tests {
     #[test]
     fn rejects_nan_and_inf() {
         let dir = TempDir::new("nonfinite");
-        let cases: [(&str, fn(&mut Demos), &[&str]); 3] = [
+        let cases: [(&str, Spoil, &[&str]); 3] = [
             (
                 "nan.npz",
                 |d| d.observations[7] = f32::NAN,
@@ -1104,7 +1138,7 @@ mod tests {
     #[test]
     fn rejects_inconsistent_episode_offsets() {
         let dir = TempDir::new("offsets");
-        let cases: [(&str, fn(&mut Demos), &str); 5] = [
+        let cases: [(&str, Spoil, &str); 5] = [
             (
                 "gap.npz",
                 |d| d.episode_starts[1] = 5,
@@ -1149,12 +1183,18 @@ mod tests {
         d.episode_lengths.pop();
         d.write_unchecked(&path).unwrap();
         let msg = load_err(&path, &expect_of(&d));
-        assert_has(&msg, &["count.npz", "3 episode starts but 2 episode lengths"]);
+        assert_has(
+            &msg,
+            &["count.npz", "3 episode starts but 2 episode lengths"],
+        );
         let mut d = continuous();
         d.meta.episodes = 4;
         d.write_unchecked(&path).unwrap();
         let msg = load_err(&path, &expect_of(&d));
-        assert_has(&msg, &["count.npz", "metadata says 4 episodes, the arrays hold 3"]);
+        assert_has(
+            &msg,
+            &["count.npz", "metadata says 4 episodes, the arrays hold 3"],
+        );
     }
 
     #[test]
@@ -1209,7 +1249,10 @@ mod tests {
         assert_has(&d.validate(p).unwrap_err().to_string(), &["expert return"]);
         let mut d = continuous();
         d.meta.env_id.clear();
-        assert_has(&d.validate(p).unwrap_err().to_string(), &["env_id is empty"]);
+        assert_has(
+            &d.validate(p).unwrap_err().to_string(),
+            &["env_id is empty"],
+        );
         let d = continuous();
         assert_has(
             &d.save(Path::new("x.json")).unwrap_err().to_string(),
@@ -1233,21 +1276,54 @@ mod tests {
         write_meta(&path);
         let msg = load_err(&path, &expect_of(&d));
         assert_has(&msg, &["norew.npz", "missing array `actions`"]);
-        // Observations stored as float64.
+        // Observations stored as float64, or rewards as a column.
+        let write_npz = |path: &Path, f8_obs: bool, column_rewards: bool| {
+            let mut npz = NpzWriter::new(File::create(path).unwrap());
+            if f8_obs {
+                npz.add_array(KEY_OBSERVATIONS, &Array2::<f64>::zeros((9, 3)))
+                    .unwrap();
+            } else {
+                npz.add_array(KEY_OBSERVATIONS, &Array2::<f32>::zeros((9, 3)))
+                    .unwrap();
+            }
+            npz.add_array(KEY_ACTIONS, &Array2::<f32>::zeros((9, 2)))
+                .unwrap();
+            if column_rewards {
+                npz.add_array(KEY_REWARDS, &Array2::<f32>::zeros((9, 1)))
+                    .unwrap();
+            } else {
+                npz.add_array(KEY_REWARDS, &Array1::<f32>::zeros(9))
+                    .unwrap();
+            }
+            npz.add_array(KEY_EPISODE_STARTS, &ndarray::arr1(&[0i64, 4, 6]))
+                .unwrap();
+            npz.add_array(KEY_EPISODE_LENGTHS, &ndarray::arr1(&[4i64, 2, 3]))
+                .unwrap();
+            npz.finish().unwrap();
+            write_meta(path);
+        };
         let path = dir.file("f8.npz");
-        let mut npz = NpzWriter::new(File::create(&path).unwrap());
-        npz.add_array(KEY_OBSERVATIONS, &Array2::<f64>::zeros((9, 3)))
-            .unwrap();
-        npz.add_array(KEY_ACTIONS, &Array2::<f32>::zeros((9, 2)))
-            .unwrap();
-        npz.add_array(KEY_REWARDS, &Array1::<f32>::zeros(9)).unwrap();
-        npz.add_array(KEY_EPISODE_STARTS, &ndarray::arr1(&[0i64, 4, 6]))
-            .unwrap();
-        npz.add_array(KEY_EPISODE_LENGTHS, &ndarray::arr1(&[4i64, 2, 3]))
-            .unwrap();
-        npz.finish().unwrap();
-        write_meta(&path);
+        write_npz(&path, true, false);
         let msg = load_err(&path, &expect_of(&d));
-        assert_has(&msg, &["f8.npz", "cannot read array `observations`", "f32"]);
+        assert_has(
+            &msg,
+            &[
+                "f8.npz",
+                "array `observations` has dtype '<f8', expected '<f4'",
+            ],
+        );
+        let path = dir.file("col.npz");
+        write_npz(&path, false, true);
+        let msg = load_err(&path, &expect_of(&d));
+        assert_has(
+            &msg,
+            &["col.npz", "array `rewards` has 2 dimensions, expected 1"],
+        );
+        // And the same arrays, well formed, load.
+        let path = dir.file("ok.npz");
+        write_npz(&path, false, false);
+        let back = Demos::load(&path, &expect_of(&d)).unwrap();
+        assert_eq!(back.rows(), 9);
+        assert_eq!(back.episode(2), (6, 3));
     }
 }

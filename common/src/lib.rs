@@ -4,9 +4,11 @@
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
+//! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
 pub mod config;
+pub mod demos;
 pub mod error;
 pub mod nn;
 pub mod normalizer;

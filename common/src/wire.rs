@@ -11,7 +11,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every message layout below. Bump on any change.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Header of a rollout fragment; the payload is `n_envs * n_steps` rows of [`RowLayout::stride`]
 /// floats, env-major (row `k * n_steps + t` is step `t` of env copy `k`).
@@ -189,9 +189,13 @@ impl RowLayout {
     pub const fn episode_len(&self) -> usize {
         self.scalars() + 5
     }
+    /// Offset of the step index `t` of `s_t` within its episode (0 at a reset).
+    pub const fn episode_step(&self) -> usize {
+        self.scalars() + 6
+    }
     /// Floats per row.
     pub const fn stride(&self) -> usize {
-        self.scalars() + 6
+        self.scalars() + 7
     }
 }
 
@@ -223,6 +227,7 @@ mod tests {
             (l.truncated(), 1),
             (l.episode_return(), 1),
             (l.episode_len(), 1),
+            (l.episode_step(), 1),
         ];
         let mut covered = vec![0; l.stride()];
         for (s, n) in starts {

@@ -83,8 +83,8 @@ fn env_steps_per_s(id: &str, secs: f64) -> Result<f64> {
 fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {
     let task = dail_common::config::TASKS
         .iter()
-        .find(|(_, e)| *e == id)
-        .map(|(t, _)| *t)
+        .find(|t| t.learner_env == id)
+        .map(|t| t.name)
         .context("task of env")?;
     let cfg = Config::for_task(task)?;
     let mut envs: Vec<_> = (0..k).map(|_| make_env(id)).collect::<Result<_, _>>()?;

@@ -29,6 +29,8 @@ pub struct Batch {
     pub actor_logp: Vec<f32>,
     /// Environment rewards (used only by algorithms that train on the env reward).
     pub env_rewards: Vec<f32>,
+    /// Step index of `s_t` within its episode.
+    pub episode_step: Vec<u32>,
     /// Episode ended by the MDP.
     pub terminated: Vec<bool>,
     /// Episode cut by the time limit.
@@ -66,6 +68,7 @@ impl Batch {
         self.actions.clear();
         self.actor_logp.clear();
         self.env_rewards.clear();
+        self.episode_step.clear();
         self.terminated.clear();
         self.truncated.clear();
         self.segments.clear();
@@ -85,7 +88,9 @@ impl Batch {
             return false;
         }
         for r in rows.chunks_exact(stride) {
-            if !r[..l.episode_return()].iter().all(|x| x.is_finite()) {
+            let finite = r[..l.episode_return()].iter().all(|x| x.is_finite())
+                && r[l.episode_len()..].iter().all(|x| x.is_finite());
+            if !finite {
                 return false;
             }
         }
@@ -103,6 +108,7 @@ impl Batch {
                     .extend_from_slice(&r[l.next_obs()..l.next_obs() + self.obs_dim]);
                 self.actor_logp.push(r[l.logp()]);
                 self.env_rewards.push(r[l.reward()]);
+                self.episode_step.push(r[l.episode_step()] as u32);
                 self.terminated.push(r[l.terminated()] != 0.0);
                 self.truncated.push(r[l.truncated()] != 0.0);
                 let ret = r[l.episode_return()];
