@@ -11,6 +11,9 @@ pub enum ActorError {
     /// Configuration, transport or wire problems.
     #[error(transparent)]
     Common(#[from] dail_common::CommonError),
+    /// Demonstrations could not be collected.
+    #[error("demos: {0}")]
+    Demos(String),
     /// Weights of the wrong shape or another run arrived.
     #[error("actor {actor}: {msg}")]
     BadWeights {

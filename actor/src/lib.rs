@@ -4,12 +4,14 @@
 //! - [`worker`]: the actor process — env copies, batched policy forward, fragments into shared
 //!   memory, weights from the learner;
 //! - [`eval`]: deterministic evaluation episodes;
+//! - [`expert`]: expert demonstrations (successful episodes only);
 //! - [`seeding`]: the per-actor, per-env random streams.
 //!
 //! Architecture Invariant: the actor never updates a network; it only loads weights it receives.
 pub mod env;
 pub mod error;
 pub mod eval;
+pub mod expert;
 pub mod seeding;
 pub mod worker;
 

@@ -25,6 +25,11 @@ pub enum Command {
     /// Re-evaluate a saved run with deterministic actions.
     #[command(after_help = "Example:\n  dail eval --run runs/cp0 --episodes 100 --json")]
     Eval(EvalArgs),
+    /// Collect expert demonstrations (successful episodes only) from a trained or new expert.
+    #[command(
+        after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz"
+    )]
+    Demos(DemosArgs),
     /// Environment tools.
     Env {
         /// What to do with an environment.
@@ -160,4 +165,27 @@ pub struct BenchPublisherArgs {
     /// Seconds to publish for.
     #[arg(long)]
     pub seconds: f64,
+}
+
+/// Arguments of `dail demos`.
+#[derive(Debug, Args)]
+pub struct DemosArgs {
+    /// Expert domain: cartpole, acrobot or pendulum.
+    #[arg(long)]
+    pub env: String,
+    /// Output `.npz` (the metadata goes beside it as `<stem>.json`).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Take the expert from this trained run instead of training one.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Successful episodes to keep.
+    #[arg(long, default_value_t = 20)]
+    pub episodes: usize,
+    /// Seed (expert training and rollouts).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Give up after this many rollouts.
+    #[arg(long, default_value_t = 1000)]
+    pub max_attempts: usize,
 }

@@ -37,6 +37,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Train(a) => supervisor::train(a),
         Command::Eval(a) => roles::eval(a),
+        Command::Demos(a) => roles::demos(a),
         Command::Env {
             command: EnvCommand::Replay(a),
         } => roles::replay(a),

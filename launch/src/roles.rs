@@ -1,15 +1,18 @@
 //! The non-supervising subcommands: `eval`, `env replay`, and the hidden learner / actor roles.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use dail_actor::env::env_spec;
 use dail_actor::env::replay::{parse_actions, parse_state, replay as replay_env};
 use dail_actor::eval::evaluate;
+use dail_actor::expert::collect;
 use dail_actor::policy_for;
 use dail_actor::worker::ActorWorker;
 use dail_common::config::Config;
+use dail_common::normalizer::ObsNormalizer;
+use dail_common::policy::Policy;
 use dail_common::transport::Ipc;
 use dail_learner::learner::{final_eval_seed, Learner};
 use dail_learner::run_files::{
@@ -18,7 +21,7 @@ use dail_learner::run_files::{
 use rand::SeedableRng;
 use serde_json::json;
 
-use crate::cli::{ActorRoleArgs, EvalArgs, ReplayArgs, RoleArgs};
+use crate::cli::{ActorRoleArgs, DemosArgs, EvalArgs, ReplayArgs, RoleArgs, TrainArgs};
 
 /// File holding the run id in a run directory.
 pub const RUN_ID_FILE: &str = "run_id";
@@ -62,35 +65,36 @@ pub fn actor(a: ActorRoleArgs) -> Result<()> {
     Ok(())
 }
 
-/// `dail eval --run DIR --episodes N [--json]`.
-pub fn eval(a: EvalArgs) -> Result<()> {
-    pin();
-    if !a.run.is_dir() {
-        bail!("run directory {} does not exist", a.run.display());
+/// The trained policy of a run directory, with its config and normaliser.
+pub fn load_policy(dir: &Path) -> Result<(Config, Policy, ObsNormalizer, u64)> {
+    if !dir.is_dir() {
+        bail!("run directory {} does not exist", dir.display());
     }
-    if a.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let cfg = Config::load(&a.run.join(CONFIG_FILE), "cartpole")?;
-    let saved: SavedPolicy = read_json(&a.run.join(POLICY_FILE))?;
+    let cfg = Config::load(&dir.join(CONFIG_FILE), "cartpole")?;
+    let path = dir.join(POLICY_FILE);
+    let saved: SavedPolicy = read_json(&path)?;
     let spec = env_spec(cfg.env_id())?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
     let mut policy = policy_for(&cfg, &spec, &mut rng);
-    policy.set_params(&saved.params).with_context(|| {
-        format!(
-            "{}: policy does not match the config",
-            a.run.join(POLICY_FILE).display()
-        )
-    })?;
+    policy
+        .set_params(&saved.params)
+        .with_context(|| format!("{}: policy does not match the config", path.display()))?;
     if saved.normalizer.dim() != spec.obs_dim {
-        bail!(
-            "{}: normaliser has the wrong dimension",
-            a.run.join(POLICY_FILE).display()
-        );
+        bail!("{}: normaliser has the wrong dimension", path.display());
     }
+    Ok((cfg, policy, saved.normalizer, saved.policy_version))
+}
+
+/// `dail eval --run DIR --episodes N [--json]`.
+pub fn eval(a: EvalArgs) -> Result<()> {
+    pin();
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (cfg, policy, norm, version) = load_policy(&a.run)?;
     let r = evaluate(
         &policy,
-        &saved.normalizer,
+        &norm,
         cfg.env_id(),
         a.episodes,
         final_eval_seed(cfg.seed),
@@ -106,7 +110,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         "eval_mean": r.mean,
         "eval_std": r.std,
         "eval_episodes": r.episodes,
-        "policy_version": saved.policy_version,
+        "policy_version": version,
     });
     if a.json {
         println!("{out}");
@@ -116,6 +120,76 @@ pub fn eval(a: EvalArgs) -> Result<()> {
             cfg.task, cfg.algo, cfg.seed, r.mean, r.std, r.episodes
         );
     }
+    Ok(())
+}
+
+/// `dail demos --env E --out FILE [--run DIR]`.
+pub fn demos(a: DemosArgs) -> Result<()> {
+    pin();
+    let task = dail_common::config::task(&a.env)?;
+    if task.expert_env != task.learner_env {
+        bail!(
+            "--env takes a single domain (cartpole, acrobot, pendulum), not '{}'",
+            a.env
+        );
+    }
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let run = match &a.run {
+        Some(r) => r.clone(),
+        None => {
+            let out = PathBuf::from("runs")
+                .join("experts")
+                .join(format!("{}-s{}", a.env, a.seed));
+            eprintln!("dail demos: training a TRPO expert in {}", out.display());
+            crate::supervisor::train(TrainArgs {
+                task: Some(a.env.clone()),
+                algo: Some("trpo".into()),
+                actors: Some(2),
+                seed: Some(a.seed),
+                config: None,
+                out: Some(out.clone()),
+                total_steps: None,
+            })?;
+            out
+        }
+    };
+    let (cfg, policy, norm, _) = load_policy(&run)?;
+    if cfg.env_id() != task.learner_env {
+        bail!(
+            "run {} trained {}, not {}",
+            run.display(),
+            cfg.env_id(),
+            task.learner_env
+        );
+    }
+    let source = format!(
+        "dail demos --env {} --run {} --episodes {} --seed {}",
+        a.env,
+        run.display(),
+        a.episodes,
+        a.seed
+    );
+    let c = collect(
+        &policy,
+        &norm,
+        task.learner_env,
+        a.episodes,
+        a.max_attempts,
+        a.seed,
+        &source,
+    )?;
+    c.demos.save(&a.out)?;
+    eprintln!(
+        "dail demos: kept {} of {} episodes ({}), expert return {:.2} ± {:.2} -> {}",
+        c.demos.episodes(),
+        c.attempts,
+        c.demos.meta.success_criterion,
+        c.demos.meta.expert_return_mean,
+        c.demos.meta.expert_return_std,
+        a.out.display()
+    );
     Ok(())
 }
 
