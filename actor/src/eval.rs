@@ -4,7 +4,7 @@ use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use serde::{Deserialize, Serialize};
 
-use crate::env::make_env;
+use crate::env::{make_env, ActionSpace};
 use crate::error::ActorError;
 use crate::seeding::{purpose, stream};
 
@@ -65,6 +65,42 @@ pub fn evaluate(
         loop {
             norm.apply(&obs, &mut nobs);
             policy.act(&nobs, 1, true, &mut dummy, &mut action, &mut logp);
+            let step = env.step(&action, &mut obs)?;
+            ret += step.reward;
+            len += 1;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        returns.push(ret);
+        lengths.push(len);
+    }
+    Ok(EvalResult::from_episodes(returns, lengths))
+}
+
+/// Runs `episodes` episodes of `env_id` with uniformly random actions (the random-policy
+/// control), from the same evaluation starts as [`evaluate`].
+pub fn evaluate_random(env_id: &str, episodes: usize, seed: u64) -> Result<EvalResult, ActorError> {
+    use rand::Rng;
+    let mut env = make_env(env_id)?;
+    let spec = env.spec().clone();
+    let mut obs = vec![0.0f32; spec.obs_dim];
+    let mut action = vec![0.0f32; spec.action_space.dim()];
+    let mut act_rng = stream(seed, u64::MAX, purpose::ACTION, 1);
+    let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
+    for e in 0..episodes {
+        let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
+        env.reset(&mut rng, &mut obs);
+        let (mut ret, mut len) = (0.0, 0);
+        loop {
+            match &spec.action_space {
+                ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
+                ActionSpace::Box { low, high } => {
+                    for (j, a) in action.iter_mut().enumerate() {
+                        *a = act_rng.gen_range(low[j]..=high[j]);
+                    }
+                }
+            }
             let step = env.step(&action, &mut obs)?;
             ret += step.reward;
             len += 1;

@@ -11,15 +11,20 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::dail_gan_config::DailGanConfig;
 use crate::error::CommonError;
 
 /// The whole configuration of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// Task name: `cartpole`, `acrobot`, `pendulum` (single-domain RL tasks).
+    /// Task (expert domain → learner domain): `pendulum-acrobot`, `pendulum-cartpole`,
+    /// `acrobot-cartpole`, `acrobot-pendulum`, or a single domain `cartpole`, `acrobot`,
+    /// `pendulum`.
     pub task: String,
-    /// Algorithm: `trpo` (policy optimised on the learner domain's true reward).
+    /// Algorithm (see [`ALGOS`]): `trpo` (true reward, upper bound), `dail-gan`, `gail`
+    /// (same-domain, learner-domain demos), `bc` (learner-domain demos), `const-reward` (TRPO on
+    /// a reward of 1 per step: the survival-bias control), `random` (uniform random actions).
     pub algo: String,
     /// Master seed; actor `i`, env copy `k` draw from streams derived from it.
     pub seed: u64,
@@ -33,6 +38,15 @@ pub struct Config {
     pub policy: PolicyConfig,
     /// TRPO hyper-parameters.
     pub trpo: TrpoConfig,
+    /// Demonstration files.
+    pub demos: DemosConfig,
+    /// Behavioural cloning.
+    pub bc: BcConfig,
+    /// DAIL-GAN (see `docs/dail-gan.md`).
+    pub dail_gan: DailGanConfig,
+    /// Same-domain GAIL: DAIL-GAN's discriminator machinery with both domains equal, F trained
+    /// with D (`cooperative`), no feature-alignment term and no domain flag.
+    pub gail: DailGanConfig,
     /// Shared-memory transport.
     pub transport: TransportConfig,
 }
@@ -119,6 +133,60 @@ pub struct TrpoConfig {
     pub fvp_subsample: f64,
 }
 
+/// Demonstration files (`.npz` + `<stem>.json`, see `dail_common::demos`). Relative paths are
+/// resolved against the working directory of `dail train` and stored absolute.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DemosConfig {
+    /// Expert-domain demonstrations (DAIL-GAN). Empty: `demos/<expert env>.npz`.
+    pub expert: String,
+    /// Learner-domain demonstrations (GAIL, BC). Empty: `demos/<learner env>.npz`.
+    pub learner: String,
+    /// Use only the first this many episodes of a file (0: all).
+    pub max_episodes: usize,
+}
+
+/// Behavioural cloning hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BcConfig {
+    /// Passes over the demonstrations.
+    pub epochs: usize,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Minibatch size.
+    pub minibatch: usize,
+}
+
+impl Default for DemosConfig {
+    fn default() -> Self {
+        Self {
+            expert: String::new(),
+            learner: String::new(),
+            max_episodes: 0,
+        }
+    }
+}
+
+impl Default for BcConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 50,
+            lr: 1e-3,
+            minibatch: 64,
+        }
+    }
+}
+
+/// The default demo file of an environment: `demos/<short name>.npz`.
+pub fn default_demo_path(env_id: &str) -> String {
+    let short = TASKS
+        .iter()
+        .find(|t| t.expert_env == env_id && t.learner_env == env_id)
+        .map_or(env_id, |t| t.name);
+    format!("demos/{short}.npz")
+}
+
 /// Shared-memory transport (iceoryx2) settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -142,6 +210,10 @@ impl Default for Config {
             actor: ActorConfig::default(),
             policy: PolicyConfig::default(),
             trpo: TrpoConfig::default(),
+            demos: DemosConfig::default(),
+            bc: BcConfig::default(),
+            dail_gan: DailGanConfig::default(),
+            gail: DailGanConfig::gail(),
             transport: TransportConfig::default(),
         }
     }
@@ -264,7 +336,7 @@ pub const TASKS: [Task; 7] = [
 ];
 
 /// Algorithms this build knows.
-pub const ALGOS: [&str; 1] = ["trpo"];
+pub const ALGOS: [&str; 6] = ["trpo", "dail-gan", "gail", "bc", "const-reward", "random"];
 
 /// Looks a task up by name.
 pub fn task(name: &str) -> Result<Task, CommonError> {
@@ -437,6 +509,15 @@ impl Config {
                 "transport.heartbeat_timeout_ms",
                 "must exceed transport.heartbeat_ms (> 0)",
             );
+        }
+        if self.bc.epochs == 0 || self.bc.minibatch == 0 || !(self.bc.lr > 0.0) {
+            return bad("bc", "epochs, minibatch and lr must be positive");
+        }
+        if let Err(e) = self.dail_gan.validate() {
+            return bad("dail_gan", &e);
+        }
+        if let Err(e) = self.gail.validate() {
+            return bad("gail", &e);
         }
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");

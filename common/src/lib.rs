@@ -8,6 +8,7 @@
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
 pub mod config;
+pub mod dail_gan_config;
 pub mod demos;
 pub mod error;
 pub mod nn;

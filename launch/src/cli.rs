@@ -30,6 +30,11 @@ pub enum Command {
         after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz"
     )]
     Demos(DemosArgs),
+    /// Run (or collect) seeds × tasks × methods and write a Table-3-style report.
+    #[command(
+        after_help = "Examples:\n  dail report --out reports/low-dim                       # all tasks, all methods, 5 seeds\n  dail report --tasks pendulum-cartpole --methods dail-gan const-reward --seeds 0 1 --out reports/pc"
+    )]
+    Report(ReportArgs),
     /// Environment tools.
     Env {
         /// What to do with an environment.
@@ -188,4 +193,27 @@ pub struct DemosArgs {
     /// Give up after this many rollouts.
     #[arg(long, default_value_t = 1000)]
     pub max_attempts: usize,
+}
+
+/// Arguments of `dail report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Output directory (runs, report.md, results.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tasks (default: pendulum-acrobot pendulum-cartpole acrobot-cartpole acrobot-pendulum).
+    #[arg(long, num_args = 1..)]
+    pub tasks: Vec<String>,
+    /// Methods (default: all: trpo dail-gan dail-gan-neutral gail bc const-reward random).
+    #[arg(long, num_args = 1..)]
+    pub methods: Vec<String>,
+    /// Seeds.
+    #[arg(long, num_args = 1.., default_values_t = [0, 1, 2, 3, 4])]
+    pub seeds: Vec<u64>,
+    /// Actor processes per run.
+    #[arg(long, default_value_t = 2)]
+    pub actors: usize,
+    /// Only collect finished runs; train nothing.
+    #[arg(long)]
+    pub collect_only: bool,
 }

@@ -3,6 +3,7 @@
 
 mod bench;
 mod cli;
+mod report;
 mod roles;
 mod supervisor;
 
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
         Command::Train(a) => supervisor::train(a),
         Command::Eval(a) => roles::eval(a),
         Command::Demos(a) => roles::demos(a),
+        Command::Report(a) => report::report(a),
         Command::Env {
             command: EnvCommand::Replay(a),
         } => roles::replay(a),

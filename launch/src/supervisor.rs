@@ -65,7 +65,29 @@ pub fn resolve_config(a: &TrainArgs) -> Result<Config> {
         .as_ref()
         .map_or("command line".to_string(), |p| p.display().to_string());
     let text = toml::to_string(&doc).context("config")?;
-    Ok(Config::from_toml_str(&text, &origin, "cartpole")?)
+    let mut cfg = Config::from_toml_str(&text, &origin, "cartpole")?;
+    resolve_demo_paths(&mut cfg)?;
+    Ok(cfg)
+}
+
+/// Fills empty demo paths with the defaults and makes every path absolute, so the run
+/// directory's config is valid from any working directory.
+fn resolve_demo_paths(cfg: &mut Config) -> Result<()> {
+    let cwd = std::env::current_dir().context("working directory")?;
+    let (expert_env, learner_env) = (cfg.expert_env_id(), cfg.env_id());
+    for (slot, env) in [
+        (&mut cfg.demos.expert, expert_env),
+        (&mut cfg.demos.learner, learner_env),
+    ] {
+        if slot.is_empty() {
+            *slot = dail_common::config::default_demo_path(env);
+        }
+        let p = Path::new(slot.as_str());
+        if p.is_relative() {
+            *slot = cwd.join(p).display().to_string();
+        }
+    }
+    Ok(())
 }
 
 fn one_line(s: &str) -> String {

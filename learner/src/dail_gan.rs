@@ -91,7 +91,10 @@
 //!   makes D a reward for the policy; eq. 7 (`generated`) is what lets the adversarial
 //!   gradient reach G; `both` averages the two.
 //! * `feature_objective: adversarial` — eqs. 8–10 as written (F, G maximise `L`);
-//!   `cooperative` follows § 4.3's prose instead (see above).
+//!   `cooperative` follows § 4.3's prose instead (see above). Caution: on synthetic data the
+//!   adversarial F drives D to chance within a few hundred rounds (the reward becomes the
+//!   constant `log 2`); `cooperative` keeps D discriminating. Watch `d_expert − d_learner`
+//!   and `feature_norm` in [`DailGanStats`] (numbers in `docs/dail-gan.md`).
 //! * `d_steps: 2`, `fg_steps: 2`, `minibatch: 256` — Algorithm 1 does one F and one D update
 //!   per policy update on one demonstration; two minibatch steps each follows the `imitation`
 //!   library's GAIL default (`n_disc_updates_per_round = 2`).
@@ -104,7 +107,7 @@
 //! one `f32`. All three networks are [`Mlp`]s; the chained derivatives use [`Mlp::vjp`] only.
 //! Observations are raw (DAIL-GAN normalises them itself).
 
-use dail_common::nn::{Activation, Adam, Mlp};
+use dail_common::nn::{Adam, Mlp};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -117,255 +120,25 @@ const VAR_EPS: f64 = 1e-8;
 /// Output-layer gain of the orthogonal init of F, G and D.
 const OUT_GAIN: f32 = 1.0;
 
-// ---------------------------------------------------------------------------------------------
-// Configuration
-// ---------------------------------------------------------------------------------------------
+pub use dail_common::dail_gan_config::*;
 
-/// Every DAIL-GAN hyper-parameter, with the defaults of the module docs (Table 2, low-dim).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DailGanConfig {
-    /// Adam learning rate of F, G and D (§ 5.1.3: 0.0003).
-    pub lr: f32,
-    /// λ in `L = L_GAN − λ·L_F` (eq. 9): weight of feature alignment; not given in the paper.
-    pub lambda: f32,
-    /// Hidden activation of all three networks: `tanh` or `relu` (not given in the paper).
-    pub activation: HiddenActivation,
-    /// Hidden widths of F (Table 2: `[32, 32]`, high-dim `[128, 128]`).
-    pub feature_hidden: Vec<usize>,
-    /// Feature dimension `k`, F's output (Table 2: 16, high-dim 64).
-    pub feature_dim: usize,
-    /// Hidden widths of G (Table 2: `[32, 32]`, high-dim `[128, 64]`).
-    pub generator_hidden: Vec<usize>,
-    /// Hidden widths of D (Table 2: `[32, 32]`, high-dim `[128, 64]`).
-    pub discriminator_hidden: Vec<usize>,
-    /// How F takes state–action rows of two domains of different sizes.
-    pub input_mode: InputMode,
-    /// `shared` input mode only: append a domain flag (0 expert, 1 learner) to F's input.
-    pub domain_flag: bool,
-    /// Normalise observations by running mean/variance per F input slot (clip ±10).
-    pub normalize_obs: bool,
-    /// How G's logits become a discrete learner action that F can take.
-    pub discrete_actions: DiscreteActionMode,
-    /// Temperature τ of the (Gumbel-)softmax relaxation of discrete actions.
-    pub temperature: f32,
-    /// How expert and learner time steps are paired in `L_F` (eq. 5).
-    pub pairing: Pairing,
-    /// Which learner-side features enter the GAN term of D and (adversarial) F/G.
-    pub gan_learner: GanLearner,
-    /// What F (and G) do with the GAN term.
-    pub feature_objective: FeatureObjective,
-    /// The reward form returned by [`DailGan::reward`].
-    pub reward: RewardForm,
-    /// Divide rewards by the batch's root mean square (not centred, so signs survive).
-    pub normalize_reward: bool,
-    /// D minibatch steps per [`DailGan::train`] call.
-    pub d_steps: usize,
-    /// F/G minibatch steps per [`DailGan::train`] call (interleaved with D's, F/G first).
-    pub fg_steps: usize,
-    /// Rows per minibatch, per domain (a smaller batch is used whole).
-    pub minibatch: usize,
-    /// D's targets become ε (expert rows) and 1 − ε (learner rows); 0 = off, must be < 0.5.
-    pub label_smoothing: f32,
-    /// Weight of a Bernoulli-entropy bonus on D's outputs (as SB2's GAIL `entcoeff`); 0 = off.
-    pub d_entropy_coef: f32,
-}
-
-impl Default for DailGanConfig {
-    fn default() -> Self {
-        Self {
-            lr: 3e-4,
-            lambda: 1.0,
-            activation: HiddenActivation::Tanh,
-            feature_hidden: vec![32, 32],
-            feature_dim: 16,
-            generator_hidden: vec![32, 32],
-            discriminator_hidden: vec![32, 32],
-            input_mode: InputMode::Auto,
-            domain_flag: true,
-            normalize_obs: true,
-            discrete_actions: DiscreteActionMode::StraightThrough,
-            temperature: 1.0,
-            pairing: Pairing::SameStep,
-            gan_learner: GanLearner::Both,
-            feature_objective: FeatureObjective::Adversarial,
-            reward: RewardForm::NegLogD,
-            normalize_reward: false,
-            d_steps: 2,
-            fg_steps: 2,
-            minibatch: 256,
-            label_smoothing: 0.0,
-            d_entropy_coef: 0.0,
-        }
+/// `(w_r, w_g)`: weights of the rollout and generated terms of the GAN loss.
+fn gan_weights(g: GanLearner) -> (f64, f64) {
+    match g {
+        GanLearner::Rollout => (1.0, 0.0),
+        GanLearner::Generated => (0.0, 1.0),
+        GanLearner::Both => (0.5, 0.5),
     }
 }
 
-impl DailGanConfig {
-    /// The defaults with Table 2's high-dimensional sizes (Door, Hammer):
-    /// F `-128-128-64`, G `-128-64-`, D `-128-64-1`.
-    pub fn high_dim() -> Self {
-        Self {
-            feature_hidden: vec![128, 128],
-            feature_dim: 64,
-            generator_hidden: vec![128, 64],
-            discriminator_hidden: vec![128, 64],
-            ..Self::default()
-        }
-    }
-
-    /// Checks the values that would make training meaningless or numerically invalid.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("dail_gan.{name} must be positive and finite, got {v}"))
-            }
-        };
-        positive("lr", self.lr)?;
-        positive("temperature", self.temperature)?;
-        if !(self.lambda.is_finite() && self.lambda >= 0.0) {
-            return Err(format!("dail_gan.lambda must be >= 0, got {}", self.lambda));
-        }
-        if !(0.0..0.5).contains(&self.label_smoothing) {
-            return Err(format!(
-                "dail_gan.label_smoothing must be in [0, 0.5), got {}",
-                self.label_smoothing
-            ));
-        }
-        if !(self.d_entropy_coef.is_finite() && self.d_entropy_coef >= 0.0) {
-            return Err(format!(
-                "dail_gan.d_entropy_coef must be >= 0, got {}",
-                self.d_entropy_coef
-            ));
-        }
-        if self.feature_dim == 0 || self.minibatch == 0 {
-            return Err("dail_gan.feature_dim and dail_gan.minibatch must be positive".into());
-        }
-        let hidden = [
-            ("feature_hidden", &self.feature_hidden),
-            ("generator_hidden", &self.generator_hidden),
-            ("discriminator_hidden", &self.discriminator_hidden),
-        ];
-        for (name, h) in hidden {
-            if h.contains(&0) {
-                return Err(format!("dail_gan.{name} has a zero width: {h:?}"));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Hidden-layer nonlinearity of F, G and D.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum HiddenActivation {
-    /// Hyperbolic tangent.
-    Tanh,
-    /// Rectified linear unit.
-    Relu,
-}
-
-impl HiddenActivation {
-    fn nn(self) -> Activation {
-        match self {
-            Self::Tanh => Activation::Tanh,
-            Self::Relu => Activation::Relu,
-        }
-    }
-}
-
-/// How F's input row is laid out for the two domains.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum InputMode {
-    /// `shared` when both domains have identical [`DomainDims`], else `disjoint`.
-    Auto,
-    /// Both domains zero-padded into the same slots `[s | a | flag]`.
-    Shared,
-    /// Each domain in its own slots `[s_E | a_E | s_L | a_L]` (a per-domain first layer).
-    Disjoint,
-}
-
-/// How G produces a discrete learner action that F can take.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DiscreteActionMode {
-    /// Probabilities `softmax(ℓ/τ)` (deterministic, soft).
-    Softmax,
-    /// A relaxed sample `softmax((ℓ + g)/τ)`, `g` Gumbel(0, 1) noise.
-    GumbelSoftmax,
-    /// The one-hot of `argmax(ℓ + g)` forward, the Gumbel-softmax gradient backward.
-    StraightThrough,
-}
-
-/// How each expert row `(s_E^t, a_E^t)` gets the learner state `s_L^t` of eq. 5.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Pairing {
-    /// A learner row with the same step index `t` (the nearest index present if none).
-    SameStep,
-    /// The learner row with the nearest episode progress `t / (T − 1)`.
-    Progress,
-    /// A uniformly random learner row.
-    Random,
-}
-
-/// Learner-side features of the GAN term.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GanLearner {
-    /// Rollout features `F(s_L, a_L)` (eq. 6).
-    Rollout,
-    /// Generated features `F(s_L^t, G(f_E))` (eq. 7).
-    Generated,
-    /// Both, each with weight ½.
-    Both,
-}
-
-impl GanLearner {
-    /// `(w_r, w_g)`: weights of the rollout and generated terms.
-    fn weights(self) -> (f64, f64) {
-        match self {
-            Self::Rollout => (1.0, 0.0),
-            Self::Generated => (0.0, 1.0),
-            Self::Both => (0.5, 0.5),
-        }
-    }
-}
-
-/// What F and G do with the GAN term.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FeatureObjective {
-    /// Eqs. 8–10: F and G maximise `L_GAN − λ·L_F` (they try to fool D).
-    Adversarial,
-    /// § 4.3's prose: F minimises D's cross-entropy on expert vs rollout rows plus `λ·L_F`
-    /// (domain-specific and domain-shared features); G minimises `λ·L_F` only.
-    Cooperative,
-}
-
-/// Form of the reward for learner rows; `z` is D's logit of `P(learner | f)`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardForm {
-    /// The paper's `−log D(f) = softplus(−z)`, always positive.
-    NegLogD,
-    /// `log D' − log(1 − D') = −z`, with `D' = P(expert | f)`; either sign.
-    SignNeutral,
-    /// `log D' = −softplus(z)`, always negative.
-    LogExpert,
-}
-
-impl RewardForm {
-    fn of_logit(self, z: f32) -> f32 {
-        let z = f64::from(z);
-        (match self {
-            Self::NegLogD => softplus(-z),
-            Self::SignNeutral => -z,
-            Self::LogExpert => -softplus(z),
-        }) as f32
-    }
+/// The reward of a learner row from D's logit `z` of `P(learner | f)`.
+fn reward_of_logit(form: RewardForm, z: f32) -> f32 {
+    let z = f64::from(z);
+    (match form {
+        RewardForm::NegLogD => softplus(-z),
+        RewardForm::SignNeutral => -z,
+        RewardForm::LogExpert => -softplus(z),
+    }) as f32
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -551,14 +324,21 @@ impl ObsStats {
         }
         let n = rows as f64;
         for i in 0..dim {
-            let col = obs.iter().skip(i).step_by(dim).take(rows).map(|&x| f64::from(x));
+            let col = obs
+                .iter()
+                .skip(i)
+                .step_by(dim)
+                .take(rows)
+                .map(|&x| f64::from(x));
             let bmean = col.clone().sum::<f64>() / n;
             let bvar = col.map(|x| (x - bmean) * (x - bmean)).sum::<f64>() / n;
             let k = off + i;
             let c = self.count[k];
             let tot = c + n;
             let delta = bmean - self.mean[k];
-            let m2 = if c > 0.0 { self.var[k] * c } else { 0.0 } + bvar * n + delta * delta * c * n / tot;
+            let m2 = if c > 0.0 { self.var[k] * c } else { 0.0 }
+                + bvar * n
+                + delta * delta * c * n / tot;
             self.mean[k] += delta * n / tot;
             self.var[k] = m2 / tot;
             self.count[k] = tot;
@@ -623,10 +403,9 @@ pub struct DailGanStats {
     pub fg_steps: usize,
 }
 
-/// Expert features to learner-action relaxation: G's raw output, the relaxed values whose
-/// Jacobian the backward pass uses, and the representation F is fed.
+/// G's actions: the relaxed values whose Jacobian the backward pass uses, and the
+/// representation F is fed (equal except for straight-through one-hots).
 struct Generated {
-    raw: Vec<f32>,
     soft: Vec<f32>,
     repr: Vec<f32>,
 }
@@ -723,7 +502,12 @@ impl DailGan {
                 .chain(std::iter::once(out))
                 .collect()
         };
-        let f = Mlp::new(&sizes(layout.width, &cfg.feature_hidden, k), act, OUT_GAIN, rng);
+        let f = Mlp::new(
+            &sizes(layout.width, &cfg.feature_hidden, k),
+            act,
+            OUT_GAIN,
+            rng,
+        );
         let g_out = learner.action.encoded_width();
         let g = Mlp::new(&sizes(k, &cfg.generator_hidden, g_out), act, OUT_GAIN, rng);
         let d = Mlp::new(&sizes(k, &cfg.discriminator_hidden, 1), act, OUT_GAIN, rng);
@@ -878,7 +662,12 @@ impl DailGan {
         let nets = [
             (&self.f, &s.feature, &s.adam_feature, "feature"),
             (&self.g, &s.generator, &s.adam_generator, "generator"),
-            (&self.d, &s.discriminator, &s.adam_discriminator, "discriminator"),
+            (
+                &self.d,
+                &s.discriminator,
+                &s.adam_discriminator,
+                "discriminator",
+            ),
         ];
         for (net, p, adam, name) in nets {
             net.check_params(p).map_err(|e| format!("{name}: {e}"))?;
@@ -989,13 +778,15 @@ impl DailGan {
                 Generated {
                     repr: soft.clone(),
                     soft,
-                    raw,
                 }
             }
             ActionKind::Discrete(n) => {
                 let tau = self.cfg.temperature;
                 let mut soft = vec![0.0f32; raw.len()];
-                for (r, (out, logits)) in soft.chunks_exact_mut(*n).zip(raw.chunks_exact(*n)).enumerate()
+                for (r, (out, logits)) in soft
+                    .chunks_exact_mut(*n)
+                    .zip(raw.chunks_exact(*n))
+                    .enumerate()
                 {
                     for (j, (o, &l)) in out.iter_mut().zip(logits).enumerate() {
                         *o = (l + noise.get(r * n + j).copied().unwrap_or(0.0)) / tau;
@@ -1012,7 +803,7 @@ impl DailGan {
                     }
                     DiscreteActionMode::Softmax | DiscreteActionMode::GumbelSoftmax => soft.clone(),
                 };
-                Generated { raw, soft, repr }
+                Generated { soft, repr }
             }
         }
     }
@@ -1118,7 +909,9 @@ impl DailGan {
         let f_e = self.f.forward(&mb.x_e, m_e);
         let gen = self.generate_from(&f_e, m_e, &mb.noise);
         let x_g = self.with_generated_actions(&mb.x_pair, &gen.repr, m_e);
-        let f_lg = self.f.forward(&[mb.x_l.as_slice(), &x_g].concat(), m_l + m_e);
+        let f_lg = self
+            .f
+            .forward(&[mb.x_l.as_slice(), &x_g].concat(), m_l + m_e);
         let feats = [f_e.as_slice(), &f_lg].concat();
         let z = self.d.forward(&feats, 2 * m_e + m_l);
         Forward {
@@ -1133,7 +926,7 @@ impl DailGan {
     /// Per-row weights of the three groups `[expert; rollout; generated]` in D's and F/G's
     /// means, and the rows' group index.
     fn group_weights(&self, mb: &Minibatch) -> impl Fn(usize) -> (usize, f64) {
-        let (w_r, w_g) = self.cfg.gan_learner.weights();
+        let (w_r, w_g) = gan_weights(self.cfg.gan_learner);
         let (m_e, m_l) = (mb.m_e, mb.m_l);
         let (ie, il) = (1.0 / m_e as f64, 1.0 / m_l as f64);
         move |row| {
@@ -1165,7 +958,7 @@ impl DailGan {
                 softplus(zr64)
             };
             if grp == 1 {
-                r += f64::from(self.cfg.reward.of_logit(zr));
+                r += f64::from(reward_of_logit(self.cfg.reward, zr));
                 r_sn -= zr64;
             }
         }
@@ -1188,20 +981,19 @@ impl DailGan {
         let eps = f64::from(self.cfg.label_smoothing);
         let c = f64::from(self.cfg.d_entropy_coef);
         let mut loss = 0.0f64;
-        let dz: Vec<f32> = fw
-            .z
-            .iter()
-            .enumerate()
-            .map(|(row, &z)| {
-                let (grp, w) = weight(row);
-                let y = if grp == 0 { eps } else { 1.0 - eps };
-                let z = f64::from(z);
-                let s = sigmoid(z);
-                let entropy = softplus(z) - z * s;
-                loss += w * (softplus(z) - y * z - c * entropy);
-                (w * (s - y + c * z * s * (1.0 - s))) as f32
-            })
-            .collect();
+        let dz: Vec<f32> =
+            fw.z.iter()
+                .enumerate()
+                .map(|(row, &z)| {
+                    let (grp, w) = weight(row);
+                    let y = if grp == 0 { eps } else { 1.0 - eps };
+                    let z = f64::from(z);
+                    let s = sigmoid(z);
+                    let entropy = softplus(z) - z * s;
+                    loss += w * (softplus(z) - y * z - c * entropy);
+                    (w * (s - y + c * z * s * (1.0 - s))) as f32
+                })
+                .collect();
         let rows = fw.z.len();
         let grad = self.d.vjp(&fw.feats, rows, &dz).grad_params;
         let stats = StepStats {
@@ -1223,26 +1015,25 @@ impl DailGan {
 
         // 1. The GAN term and its gradient in D's logits.
         let mut loss_adv = 0.0f64;
-        let dz: Vec<f32> = fw
-            .z
-            .iter()
-            .enumerate()
-            .map(|(row, &z)| {
-                let (grp, w) = weight(row);
-                let z = f64::from(z);
-                let (l, g) = match (adversarial, grp) {
-                    // −L_GAN: −log D(f_E) = softplus(−z); −log(1 − D(f_L)) = softplus(z).
-                    (true, 0) => (w * softplus(-z), w * (sigmoid(z) - 1.0)),
-                    (true, _) => (w * softplus(z), w * sigmoid(z)),
-                    // D's cross-entropy on expert (label 0) vs rollout (label 1) rows.
-                    (false, 0) => (w * softplus(z), w * sigmoid(z)),
-                    (false, 1) => (il * softplus(-z), il * (sigmoid(z) - 1.0)),
-                    (false, _) => (0.0, 0.0),
-                };
-                loss_adv += l;
-                g as f32
-            })
-            .collect();
+        let dz: Vec<f32> =
+            fw.z.iter()
+                .enumerate()
+                .map(|(row, &z)| {
+                    let (grp, w) = weight(row);
+                    let z = f64::from(z);
+                    let (l, g) = match (adversarial, grp) {
+                        // −L_GAN: −log D(f_E) = softplus(−z); −log(1 − D(f_L)) = softplus(z).
+                        (true, 0) => (w * softplus(-z), w * (sigmoid(z) - 1.0)),
+                        (true, _) => (w * softplus(z), w * sigmoid(z)),
+                        // D's cross-entropy on expert (label 0) vs rollout (label 1) rows.
+                        (false, 0) => (w * softplus(z), w * sigmoid(z)),
+                        (false, 1) => (il * softplus(-z), il * (sigmoid(z) - 1.0)),
+                        (false, _) => (0.0, 0.0),
+                    };
+                    loss_adv += l;
+                    g as f32
+                })
+                .collect();
         let rows = fw.z.len();
         let mut df = self.d.vjp(&fw.feats, rows, &dz).grad_input;
         let (df_el, df_g) = df.split_at_mut((m_e + m_l) * k);
@@ -1277,7 +1068,11 @@ impl DailGan {
             self.learner.action.encoded_width(),
         );
         let d_repr: Vec<f32> = (0..m_e)
-            .flat_map(|r| v_fg.grad_input[r * w + off..r * w + off + aw].iter().copied())
+            .flat_map(|r| {
+                v_fg.grad_input[r * w + off..r * w + off + aw]
+                    .iter()
+                    .copied()
+            })
             .collect();
         let d_raw = self.generate_backward(&fw.gen, &d_repr);
         let v_g = self.g.vjp(&fw.f_e, m_e, &d_raw);
@@ -1306,7 +1101,7 @@ impl DailGan {
         let mut r: Vec<f32> = self
             .logits(learner)
             .into_iter()
-            .map(|z| form.of_logit(z))
+            .map(|z| reward_of_logit(form, z))
             .collect();
         if self.cfg.normalize_reward && !r.is_empty() {
             let ms = r.iter().map(|&v| f64::from(v) * f64::from(v)).sum::<f64>() / r.len() as f64;
@@ -1481,4 +1276,661 @@ fn argmax(v: &[f32]) -> usize {
             }
         })
         .0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+
+    fn pendulum() -> DomainDims {
+        DomainDims {
+            obs_dim: 3,
+            action: ActionKind::Continuous {
+                dim: 1,
+                low: vec![-2.0],
+                high: vec![2.0],
+            },
+        }
+    }
+    fn acrobot() -> DomainDims {
+        DomainDims {
+            obs_dim: 6,
+            action: ActionKind::Discrete(3),
+        }
+    }
+    fn cartpole() -> DomainDims {
+        DomainDims {
+            obs_dim: 4,
+            action: ActionKind::Discrete(2),
+        }
+    }
+    fn adroit(obs_dim: usize, dim: usize) -> DomainDims {
+        DomainDims {
+            obs_dim,
+            action: ActionKind::Continuous {
+                dim,
+                low: vec![-1.0; dim],
+                high: vec![1.0; dim],
+            },
+        }
+    }
+
+    /// Owned rows behind a [`Transitions`].
+    struct Rows {
+        obs: Vec<f32>,
+        actions: Vec<f32>,
+        t: Vec<u32>,
+    }
+
+    impl Rows {
+        fn view(&self) -> Transitions<'_> {
+            Transitions {
+                obs: &self.obs,
+                actions: &self.actions,
+                t: &self.t,
+                len: self.t.len(),
+            }
+        }
+    }
+
+    /// `len` rows in episodes of `ep_len` steps; observations uniform in `center ± 0.5`,
+    /// actions uniform over the space.
+    fn rows(d: &DomainDims, len: usize, ep_len: u32, center: f32, rng: &mut StdRng) -> Rows {
+        let obs = (0..len * d.obs_dim)
+            .map(|_| center + rng.gen_range(-0.5..0.5))
+            .collect();
+        let actions = (0..len * d.action.raw_width())
+            .map(|_| match &d.action {
+                ActionKind::Discrete(n) => rng.gen_range(0..*n) as f32,
+                ActionKind::Continuous { low, high, .. } => rng.gen_range(low[0]..high[0]),
+            })
+            .collect();
+        let t = (0..len as u32).map(|i| i % ep_len).collect();
+        Rows { obs, actions, t }
+    }
+
+    fn tiny() -> DailGanConfig {
+        DailGanConfig {
+            feature_hidden: vec![5],
+            feature_dim: 3,
+            generator_hidden: vec![4],
+            discriminator_hidden: vec![4],
+            minibatch: 6,
+            ..DailGanConfig::default()
+        }
+    }
+
+    fn minibatch(gan: &DailGan, e: &Rows, l: &Rows, rng: &mut StdRng) -> Minibatch {
+        let prep = gan.prepare(&e.view(), &l.view());
+        gan.sample(&prep, rng)
+    }
+
+    fn sizes(gan: &DailGan) -> Vec<Vec<usize>> {
+        gan.networks()
+            .iter()
+            .map(|(_, n)| n.sizes().to_vec())
+            .collect()
+    }
+
+    /// `‖a − b‖ / max(‖b‖, floor)`.
+    fn rel_err(a: &[f32], b: &[f64], floor: f64) -> f64 {
+        let num: f64 = a
+            .iter()
+            .zip(b)
+            .map(|(&x, &y)| (f64::from(x) - y).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let den = b.iter().map(|y| y * y).sum::<f64>().sqrt().max(floor);
+        num / den
+    }
+
+    #[test]
+    fn layer_sizes_follow_table_2() {
+        let mut rng = StdRng::seed_from_u64(0);
+        // (expert, learner, F input width in disjoint mode, learner action width)
+        let low = [
+            (pendulum(), acrobot(), 3 + 1 + 6 + 3, 3),
+            (pendulum(), cartpole(), 3 + 1 + 4 + 2, 2),
+            (acrobot(), cartpole(), 6 + 3 + 4 + 2, 2),
+            (acrobot(), pendulum(), 6 + 3 + 3 + 1, 1),
+        ];
+        for (e, l, width, out) in low {
+            let gan = DailGan::new(DailGanConfig::default(), e, l, &mut rng);
+            assert_eq!(gan.feature_input_dim(), width);
+            assert_eq!(
+                sizes(&gan),
+                [
+                    vec![width, 32, 32, 16],
+                    vec![16, 32, 32, out],
+                    vec![16, 32, 32, 1]
+                ]
+            );
+            assert_eq!(
+                gan.networks().map(|(n, _)| n),
+                ["feature", "generator", "discriminator"]
+            );
+        }
+        // Door → Door and Hammer → Hammer: identical dims, so `auto` shares slots (+ flag).
+        for (d, out) in [(adroit(39, 28), 28), (adroit(46, 26), 26)] {
+            let width = d.obs_dim + out + 1;
+            let gan = DailGan::new(DailGanConfig::high_dim(), d.clone(), d, &mut rng);
+            assert_eq!(
+                sizes(&gan),
+                [
+                    vec![width, 128, 128, 64],
+                    vec![64, 128, 64, out],
+                    vec![64, 128, 64, 1]
+                ]
+            );
+        }
+        // Shared slots for different domains: max dims + flag; without flag one less.
+        let cfg = DailGanConfig {
+            input_mode: InputMode::Shared,
+            ..DailGanConfig::default()
+        };
+        let gan = DailGan::new(cfg.clone(), pendulum(), cartpole(), &mut rng);
+        assert_eq!(gan.feature_input_dim(), 4 + 2 + 1);
+        let cfg = DailGanConfig {
+            domain_flag: false,
+            ..cfg
+        };
+        let gan = DailGan::new(cfg, pendulum(), cartpole(), &mut rng);
+        assert_eq!(gan.feature_input_dim(), 4 + 2);
+        // Forcing disjoint slots on identical domains.
+        let cfg = DailGanConfig {
+            input_mode: InputMode::Disjoint,
+            ..DailGanConfig::default()
+        };
+        let gan = DailGan::new(cfg, pendulum(), pendulum(), &mut rng);
+        assert_eq!(gan.feature_input_dim(), 8);
+    }
+
+    #[test]
+    fn encoding_of_rows() {
+        let mut rng = StdRng::seed_from_u64(1);
+        let cfg = DailGanConfig {
+            normalize_obs: false,
+            ..DailGanConfig::default()
+        };
+        let gan = DailGan::new(cfg, pendulum(), cartpole(), &mut rng);
+        // Disjoint layout [s_E(3) | a_E(1) | s_L(4) | a_L(2)].
+        let e = Rows {
+            obs: vec![1.0, 2.0, 3.0, 0.0, 0.0, 0.0],
+            actions: vec![1.0, -5.0],
+            t: vec![0, 1],
+        };
+        let x = gan.encode(Side::Expert, &e.view());
+        assert_eq!(
+            &x[..10],
+            &[1.0, 2.0, 3.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
+        assert_eq!(x[13], -1.0, "clipped to the bounds");
+        let l = Rows {
+            obs: vec![4.0, 5.0, 6.0, 7.0],
+            actions: vec![1.0],
+            t: vec![0],
+        };
+        let x = gan.encode(Side::Learner, &l.view());
+        assert_eq!(x, [0.0, 0.0, 0.0, 0.0, 4.0, 5.0, 6.0, 7.0, 0.0, 1.0]);
+
+        // Shared layout with flag [s(4) | a(2) | flag].
+        let cfg = DailGanConfig {
+            normalize_obs: false,
+            input_mode: InputMode::Shared,
+            ..DailGanConfig::default()
+        };
+        let gan = DailGan::new(cfg, pendulum(), cartpole(), &mut rng);
+        let e1 = Rows {
+            obs: vec![1.0, 2.0, 3.0],
+            actions: vec![2.0],
+            t: vec![0],
+        };
+        assert_eq!(
+            gan.encode(Side::Expert, &e1.view()),
+            [1.0, 2.0, 3.0, 0.0, 1.0, 0.0, 0.0]
+        );
+        assert_eq!(
+            gan.encode(Side::Learner, &l.view()),
+            [4.0, 5.0, 6.0, 7.0, 0.0, 1.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn observation_statistics_pool_batches_per_slot() {
+        let mut s = ObsStats::new(3);
+        let a = [1.0f32, 10.0, 2.0, 20.0, 3.0, 30.0];
+        let b = [4.0f32, 40.0];
+        s.update(1, &a, 2, 3);
+        s.update(1, &b, 2, 1);
+        s.update(0, &[7.0], 1, 1);
+        let all0 = [1.0, 2.0, 3.0, 4.0];
+        let m: f64 = all0.iter().sum::<f64>() / 4.0;
+        let v: f64 = all0.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / 4.0;
+        assert!((s.mean[1] - m).abs() < 1e-12 && (s.var[1] - v).abs() < 1e-12);
+        assert!((s.mean[2] - 25.0).abs() < 1e-12 && (s.var[2] - 125.0).abs() < 1e-9);
+        assert_eq!((s.mean[0], s.var[0], s.count[0]), (7.0, 0.0, 1.0));
+        assert_eq!(s.count[1], 4.0);
+        assert!((s.normalise(1, 2.5) - 0.0).abs() < 1e-6);
+        assert_eq!(s.normalise(0, 8.0), OBS_CLIP);
+    }
+
+    #[test]
+    fn d_step_lowers_d_loss_on_fixed_features() {
+        let mut rng = StdRng::seed_from_u64(2);
+        for cfg in [
+            DailGanConfig::default(),
+            DailGanConfig {
+                label_smoothing: 0.1,
+                d_entropy_coef: 0.01,
+                gan_learner: GanLearner::Rollout,
+                ..DailGanConfig::default()
+            },
+        ] {
+            let mut gan = DailGan::new(cfg, pendulum(), cartpole(), &mut rng);
+            let e = rows(&pendulum(), 300, 100, 1.0, &mut rng);
+            let l = rows(&cartpole(), 300, 30, -1.0, &mut rng);
+            let mb = minibatch(&gan, &e, &l, &mut rng);
+            let f_before = gan.f.params();
+            let (s0, g) = gan.d_loss_grad(&mb);
+            adam_step(&mut gan.d, &mut gan.adam_d, &g);
+            let (s1, _) = gan.d_loss_grad(&mb);
+            let (l0, l1) = (s0.loss_d.unwrap(), s1.loss_d.unwrap());
+            assert!(l1 < l0, "D loss {l0} -> {l1}");
+            assert_eq!(gan.f.params(), f_before, "features stay fixed");
+        }
+    }
+
+    #[test]
+    fn fg_steps_lower_feature_loss() {
+        let mut rng = StdRng::seed_from_u64(3);
+        for (e_dims, l_dims) in [(pendulum(), cartpole()), (acrobot(), pendulum())] {
+            let cfg = DailGanConfig {
+                lambda: 10.0,
+                ..DailGanConfig::default()
+            };
+            let mut gan = DailGan::new(cfg, e_dims.clone(), l_dims.clone(), &mut rng);
+            let e = rows(&e_dims, 300, 100, 1.0, &mut rng);
+            let l = rows(&l_dims, 300, 30, -1.0, &mut rng);
+            let mb = minibatch(&gan, &e, &l, &mut rng);
+            let (s0, gf, gg) = gan.fg_loss_grad(&mb);
+            let (obj0, lf0, ..) = s0.loss_fg.unwrap();
+            adam_step(&mut gan.f, &mut gan.adam_f, &gf);
+            adam_step(&mut gan.g, &mut gan.adam_g, &gg);
+            let (s1, ..) = gan.fg_loss_grad(&mb);
+            let (obj1, lf1, ..) = s1.loss_fg.unwrap();
+            assert!(obj1 < obj0, "F/G objective {obj0} -> {obj1}");
+            assert!(lf1 < lf0, "L_F {lf0} -> {lf1}");
+            for _ in 0..50 {
+                let (_, gf, gg) = gan.fg_loss_grad(&mb);
+                adam_step(&mut gan.f, &mut gan.adam_f, &gf);
+                adam_step(&mut gan.g, &mut gan.adam_g, &gg);
+            }
+            let lf = gan.fg_loss_grad(&mb).0.loss_fg.unwrap().1;
+            assert!(lf < 0.8 * lf0, "L_F {lf0} -> {lf} after 51 steps");
+        }
+    }
+
+    /// Central differences of `loss` in every parameter of one network.
+    fn finite_differences(
+        gan: &mut DailGan,
+        which: usize,
+        loss: impl Fn(&DailGan) -> f64,
+    ) -> Vec<f64> {
+        const H: f32 = 5e-3;
+        fn net(gan: &mut DailGan, which: usize) -> &mut Mlp {
+            match which {
+                0 => &mut gan.f,
+                1 => &mut gan.g,
+                _ => &mut gan.d,
+            }
+        }
+        let p = net(gan, which).params();
+        let mut fd = Vec::with_capacity(p.len());
+        for j in 0..p.len() {
+            let mut q = p.clone();
+            q[j] = p[j] + H;
+            net(gan, which).set_params(&q).unwrap();
+            let hi = loss(gan);
+            q[j] = p[j] - H;
+            net(gan, which).set_params(&q).unwrap();
+            let lo = loss(gan);
+            fd.push((hi - lo) / f64::from(2.0 * H));
+        }
+        net(gan, which).set_params(&p).unwrap();
+        fd
+    }
+
+    #[test]
+    fn chained_gradients_match_finite_differences() {
+        let mut rng = StdRng::seed_from_u64(4);
+        let cases = [
+            // continuous learner, tanh action squashing
+            (acrobot(), pendulum(), tiny()),
+            // discrete learner, Gumbel-softmax with fixed noise
+            (
+                pendulum(),
+                cartpole(),
+                DailGanConfig {
+                    discrete_actions: DiscreteActionMode::GumbelSoftmax,
+                    temperature: 0.7,
+                    label_smoothing: 0.1,
+                    d_entropy_coef: 0.05,
+                    ..tiny()
+                },
+            ),
+            // cooperative F, softmax actions, generated-only GAN term, progress pairing
+            (
+                cartpole(),
+                acrobot(),
+                DailGanConfig {
+                    discrete_actions: DiscreteActionMode::Softmax,
+                    feature_objective: FeatureObjective::Cooperative,
+                    gan_learner: GanLearner::Generated,
+                    pairing: Pairing::Progress,
+                    ..tiny()
+                },
+            ),
+            // shared slots with flag, rollout-only GAN term, relu-free tiny nets
+            (
+                pendulum(),
+                pendulum(),
+                DailGanConfig {
+                    gan_learner: GanLearner::Rollout,
+                    lambda: 3.0,
+                    ..tiny()
+                },
+            ),
+        ];
+        for (e_dims, l_dims, cfg) in cases {
+            let label = format!("{e_dims:?} -> {l_dims:?}");
+            let mut gan = DailGan::new(cfg, e_dims.clone(), l_dims.clone(), &mut rng);
+            let e = rows(&e_dims, 40, 20, 0.5, &mut rng);
+            let l = rows(&l_dims, 30, 10, -0.5, &mut rng);
+            let mb = minibatch(&gan, &e, &l, &mut rng);
+
+            let (_, grad_f, grad_g) = gan.fg_loss_grad(&mb);
+            let fg_loss = |g: &DailGan| g.fg_loss_grad(&mb).0.loss_fg.unwrap().0;
+            let fd_f = finite_differences(&mut gan, 0, fg_loss);
+            let fd_g = finite_differences(&mut gan, 1, fg_loss);
+            let (ef, eg) = (rel_err(&grad_f, &fd_f, 1e-3), rel_err(&grad_g, &fd_g, 1e-3));
+            eprintln!("{label}: F {ef:.1e}, G {eg:.1e}");
+            assert!(ef < 1e-2, "{label}: F gradient error {ef:e}");
+            assert!(eg < 1e-2, "{label}: G gradient error {eg:e}");
+            assert!(grad_f.iter().any(|&v| v != 0.0) && grad_g.iter().any(|&v| v != 0.0));
+
+            let (_, grad_d) = gan.d_loss_grad(&mb);
+            let d_loss = |g: &DailGan| g.d_loss_grad(&mb).0.loss_d.unwrap();
+            let fd_d = finite_differences(&mut gan, 2, d_loss);
+            let ed = rel_err(&grad_d, &fd_d, 1e-3);
+            eprintln!("{label}: D {ed:.1e}");
+            assert!(ed < 1e-2, "{label}: D gradient error {ed:e}");
+        }
+    }
+
+    #[test]
+    fn reward_rises_as_learner_rows_look_expert_like() {
+        let mut rng = StdRng::seed_from_u64(5);
+        let d = pendulum();
+        let cfg = DailGanConfig {
+            domain_flag: false,
+            fg_steps: 0,
+            d_steps: 400,
+            lr: 3e-3,
+            gan_learner: GanLearner::Rollout,
+            ..DailGanConfig::default()
+        };
+        let mut gan = DailGan::new(cfg, d.clone(), d.clone(), &mut rng);
+        let e = rows(&d, 512, 200, 1.5, &mut rng);
+        let l = rows(&d, 512, 200, -1.5, &mut rng);
+        let stats = gan.train(&e.view(), &l.view(), &mut rng);
+        assert_eq!((stats.d_steps, stats.fg_steps), (400, 0));
+        assert!(stats.d_expert > 0.8 && stats.d_learner < 0.2, "{stats:?}");
+
+        let expert_like = rows(&d, 100, 200, 1.5, &mut rng);
+        let learner_like = rows(&d, 100, 200, -1.5, &mut rng);
+        let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+        for form in [
+            RewardForm::NegLogD,
+            RewardForm::SignNeutral,
+            RewardForm::LogExpert,
+        ] {
+            gan.cfg.reward = form;
+            let (re, rl) = (
+                gan.reward(&expert_like.view()),
+                gan.reward(&learner_like.view()),
+            );
+            assert!(
+                mean(&re) > mean(&rl) + 1.0,
+                "{form:?}: {} vs {}",
+                mean(&re),
+                mean(&rl)
+            );
+            let lowest_expert_like = re.iter().copied().fold(f32::INFINITY, f32::min);
+            let highest_learner_like = rl.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            assert!(lowest_expert_like > highest_learner_like, "{form:?}");
+            match form {
+                RewardForm::NegLogD => assert!(rl.iter().all(|&r| r > 0.0)),
+                RewardForm::LogExpert => assert!(re.iter().all(|&r| r < 0.0)),
+                RewardForm::SignNeutral => {}
+            }
+        }
+        let (se, sl) = (
+            gan.reward_sign_neutral(&expert_like.view()),
+            gan.reward_sign_neutral(&learner_like.view()),
+        );
+        assert!(se.iter().all(|&r| r > 0.0), "expert-like rows: positive");
+        assert!(sl.iter().all(|&r| r < 0.0), "learner-like rows: negative");
+        // Sign-neutral is −z; D' = σ(−z) = P(expert).
+        let z = gan.logits(&expert_like.view());
+        assert!(z.iter().zip(&se).all(|(z, r)| (z + r).abs() < 1e-6));
+
+        // Normalisation: unit root mean square, signs kept.
+        gan.cfg.normalize_reward = true;
+        let both = [expert_like.view(), learner_like.view()];
+        for tr in both {
+            let r = gan.reward_sign_neutral(&tr);
+            let rms = (r.iter().map(|&v| f64::from(v * v)).sum::<f64>() / r.len() as f64).sqrt();
+            assert!((rms - 1.0).abs() < 1e-4);
+        }
+        assert!(gan
+            .reward_sign_neutral(&expert_like.view())
+            .iter()
+            .all(|&r| r > 0.0));
+    }
+
+    #[test]
+    fn discrete_generator_outputs_and_gradients() {
+        let mut rng = StdRng::seed_from_u64(6);
+        for l_dims in [cartpole(), acrobot()] {
+            let n = l_dims.action.encoded_width();
+            for mode in [
+                DiscreteActionMode::Softmax,
+                DiscreteActionMode::GumbelSoftmax,
+                DiscreteActionMode::StraightThrough,
+            ] {
+                let cfg = DailGanConfig {
+                    discrete_actions: mode,
+                    ..DailGanConfig::default()
+                };
+                let gan = DailGan::new(cfg, pendulum(), l_dims.clone(), &mut rng);
+                let e = rows(&pendulum(), 64, 32, 0.0, &mut rng);
+                let l = rows(&l_dims, 64, 32, 0.0, &mut rng);
+                let a = gan.generate(&e.view(), &mut rng);
+                assert_eq!(a.len(), 64 * n);
+                for row in a.chunks_exact(n) {
+                    let sum: f32 = row.iter().sum();
+                    assert!((sum - 1.0).abs() < 1e-5, "{mode:?}: {row:?}");
+                    assert!(row.iter().all(|&p| (0.0..=1.0).contains(&p)));
+                    if mode == DiscreteActionMode::StraightThrough {
+                        assert_eq!(row.iter().filter(|&&p| p == 1.0).count(), 1);
+                        assert_eq!(row.iter().filter(|&&p| p == 0.0).count(), n - 1);
+                    }
+                }
+                // Gradients reach F and G through the relaxation.
+                let mb = minibatch(&gan, &e, &l, &mut rng);
+                let (_, gf, gg) = gan.fg_loss_grad(&mb);
+                let norm = |v: &[f32]| dail_common::nn::l2_norm(v);
+                assert!(norm(&gf) > 1e-6 && norm(&gg) > 1e-6, "{mode:?}");
+                assert!(gg.iter().all(|v| v.is_finite()));
+                // The generated rows' action slots hold G's actions.
+                let fw = gan.forward(&mb);
+                let (w, off) = (gan.layout.width, gan.layout.learner.act);
+                for r in 0..mb.m_e {
+                    assert_eq!(
+                        &fw.x_g[r * w + off..r * w + off + n],
+                        &fw.gen.repr[r * n..(r + 1) * n]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pairing_by_step_progress_and_nearest() {
+        let keys = progress_keys(&[0, 1, 2, 3, 0, 1, 5, 6]);
+        assert_eq!(
+            keys,
+            [0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0, 0.0, 1.0, 5.0 / 6.0, 1.0]
+        );
+        let idx = PairIndex::new(&[3.0, 1.0, 1.0, 7.0]);
+        let mut rng = StdRng::seed_from_u64(7);
+        assert_eq!(idx.pick(7.0, &mut rng), 3);
+        assert_eq!(idx.pick(100.0, &mut rng), 3);
+        assert_eq!(idx.pick(2.9, &mut rng), 0);
+        assert!(
+            [1, 2].contains(&idx.pick(2.0, &mut rng)),
+            "a tie picks the smaller key"
+        );
+        let picks: std::collections::HashSet<usize> =
+            (0..50).map(|_| idx.pick(0.0, &mut rng)).collect();
+        assert_eq!(
+            picks,
+            [1, 2].into_iter().collect(),
+            "random among equal keys"
+        );
+
+        // Same-step pairing: exact when the learner reached t, else the nearest t.
+        let cfg = DailGanConfig {
+            minibatch: 1000,
+            ..DailGanConfig::default()
+        };
+        let gan = DailGan::new(cfg, pendulum(), cartpole(), &mut rng);
+        let e = rows(&pendulum(), 200, 200, 0.0, &mut rng);
+        let long = rows(&cartpole(), 400, 200, 0.0, &mut rng);
+        assert_eq!(minibatch(&gan, &e, &long, &mut rng).step_gap, 0.0);
+        let short = rows(&cartpole(), 400, 20, 0.0, &mut rng);
+        let gap = minibatch(&gan, &e, &short, &mut rng).step_gap;
+        // Expert t in 0..200 against learner t in 0..20: gap max(t − 19, 0) on average.
+        let want = (20..200).map(|t| f64::from(t - 19)).sum::<f64>() / 200.0;
+        assert!((gap - want).abs() < 1e-9, "{gap} vs {want}");
+    }
+
+    #[test]
+    fn config_serde_defaults_and_validation() {
+        let cfg = DailGanConfig::default();
+        let json = serde_json::to_string(&cfg).unwrap();
+        assert_eq!(serde_json::from_str::<DailGanConfig>(&json).unwrap(), cfg);
+        let partial: DailGanConfig = serde_json::from_str(
+            r#"{"lambda": 0.5, "reward": "sign_neutral",
+                "discrete_actions": "gumbel_softmax", "input_mode": "shared",
+                "pairing": "progress", "gan_learner": "rollout",
+                "feature_objective": "cooperative", "activation": "relu"}"#,
+        )
+        .unwrap();
+        assert_eq!(partial.lambda, 0.5);
+        assert_eq!(partial.reward, RewardForm::SignNeutral);
+        assert_eq!(partial.minibatch, 256);
+        assert!(serde_json::from_str::<DailGanConfig>(r#"{"lamda": 1}"#).is_err());
+        assert!(cfg.validate().is_ok() && DailGanConfig::high_dim().validate().is_ok());
+        for bad in [
+            DailGanConfig {
+                lr: 0.0,
+                ..cfg.clone()
+            },
+            DailGanConfig {
+                temperature: -1.0,
+                ..cfg.clone()
+            },
+            DailGanConfig {
+                label_smoothing: 0.5,
+                ..cfg.clone()
+            },
+            DailGanConfig {
+                minibatch: 0,
+                ..cfg.clone()
+            },
+            DailGanConfig {
+                feature_hidden: vec![0],
+                ..cfg.clone()
+            },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn train_round_trip_and_checkpoint() {
+        let mut rng = StdRng::seed_from_u64(8);
+        let mut gan = DailGan::new(DailGanConfig::default(), acrobot(), cartpole(), &mut rng);
+        let e = rows(&acrobot(), 500, 100, 0.3, &mut rng);
+        let l = rows(&cartpole(), 700, 50, -0.3, &mut rng);
+        let s = gan.train(&e.view(), &l.view(), &mut rng);
+        for v in [
+            s.loss_d,
+            s.loss_gan,
+            s.loss_f,
+            s.loss_fg,
+            s.d_expert,
+            s.d_learner,
+            s.d_generated,
+            s.reward_mean,
+            s.reward_sign_neutral_mean,
+            s.feature_norm,
+        ] {
+            assert!(v.is_finite());
+        }
+        assert!(s.loss_gan < 0.0 && s.reward_mean > 0.0 && s.feature_norm > 0.0);
+        assert_eq!((s.d_steps, s.fg_steps), (2, 2));
+        assert_eq!(gan.optimisers().map(|(_, a)| a.t), [2, 2, 2]);
+        let r = gan.reward(&l.view());
+        assert_eq!(r.len(), 700);
+
+        let json = serde_json::to_string(&gan.state()).unwrap();
+        let mut other = DailGan::new(DailGanConfig::default(), acrobot(), cartpole(), &mut rng);
+        assert_ne!(other.reward(&l.view()), r);
+        other
+            .load_state(serde_json::from_str(&json).unwrap())
+            .unwrap();
+        assert_eq!(other.reward(&l.view()), r);
+        assert_eq!(other.state(), gan.state());
+        let mut wrong = gan.state();
+        wrong.feature.pop();
+        assert!(other.load_state(wrong).is_err());
+        assert_eq!(other.state(), gan.state(), "a failed load changes nothing");
+
+        // Empty batches are a no-op.
+        let empty = Rows {
+            obs: vec![],
+            actions: vec![],
+            t: vec![],
+        };
+        let s = gan.train(&e.view(), &empty.view(), &mut rng);
+        assert_eq!(s.d_steps, 0);
+        assert!(gan.reward(&empty.view()).is_empty());
+    }
+
+    #[test]
+    #[should_panic(expected = "Learner transitions do not match")]
+    fn mismatched_rows_panic() {
+        let mut rng = StdRng::seed_from_u64(9);
+        let gan = DailGan::new(DailGanConfig::default(), pendulum(), cartpole(), &mut rng);
+        let bad = Rows {
+            obs: vec![0.0; 3],
+            actions: vec![0.0],
+            t: vec![0],
+        };
+        gan.reward(&bad.view());
+    }
 }

@@ -17,6 +17,9 @@ pub enum LearnerError {
         /// What went wrong.
         msg: String,
     },
+    /// Demonstrations are missing or invalid.
+    #[error("{0}")]
+    Demos(String),
     /// Actors did not join in time.
     #[error("only {joined} of {expected} actors joined within {secs} s (did an actor process fail to start?)")]
     ActorsMissing {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use dail_actor::env::{env_spec, EnvSpec};
-use dail_actor::eval::{evaluate, EvalResult};
+use dail_actor::eval::{evaluate, evaluate_random, EvalResult};
 use dail_actor::seeding::{mix, stream};
 use dail_actor::{policy_for, transport_spec};
 use dail_common::config::Config;
@@ -21,6 +21,8 @@ use iceoryx2::prelude::Service;
 use rand::rngs::StdRng;
 use serde_json::json;
 
+use crate::algo::{Algo, DemoRows};
+use crate::bc;
 use crate::error::LearnerError;
 use crate::rollout::Batch;
 use crate::run_files::{write_json, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE};
@@ -69,6 +71,7 @@ pub struct Learner<S: Service> {
     spec: EnvSpec,
     run_tag: u64,
     trpo: Trpo,
+    algo: Algo,
     rms: RunningMeanStd,
     norm: ObsNormalizer,
     version: u64,
@@ -91,6 +94,7 @@ impl<S: Service> Learner<S> {
     /// Builds networks from the config's seed, opens the services and publishes version 0.
     pub fn new(cfg: Config, run_dir: &Path, run_id: &str) -> Result<Self, LearnerError> {
         let spec = env_spec(cfg.env_id()).map_err(dail_actor::ActorError::from)?;
+        let expert_spec = env_spec(cfg.expert_env_id()).map_err(dail_actor::ActorError::from)?;
         let tspec = transport_spec(&cfg, run_id)?;
         let mut init = stream(cfg.seed, u64::MAX - 1, 0, 0);
         let policy = policy_for(&cfg, &spec, &mut init);
@@ -107,9 +111,32 @@ impl<S: Service> Learner<S> {
                 "removed stale shared-memory resources of dead processes"
             );
         }
+        let mut algo_rng = stream(cfg.seed, u64::MAX - 1, 2, 0);
+        let algo = Algo::new(&cfg, &expert_spec, &spec, &mut algo_rng)?;
         let rms = RunningMeanStd::new(spec.obs_dim);
-        let norm = rms.snapshot(cfg.policy.obs_clip, cfg.policy.normalize_obs);
-        let trpo = Trpo::new(policy, value, cfg.trpo.clone());
+        let mut norm = rms.snapshot(cfg.policy.obs_clip, cfg.policy.normalize_obs);
+        let mut trpo = Trpo::new(policy, value, cfg.trpo.clone());
+        if let Algo::Bc = algo {
+            let rows = DemoRows::load(&cfg.demos.learner, &spec, cfg.demos.max_episodes)?;
+            let d = &rows.demos;
+            let r = bc::train(
+                &mut trpo.policy,
+                &d.observations,
+                &d.actions,
+                d.rows(),
+                &cfg.bc,
+                cfg.policy.obs_clip,
+                cfg.policy.normalize_obs,
+                &mut algo_rng,
+            );
+            tracing::info!(
+                "behavioural cloning on {} demo rows: mean log-likelihood {:.3} -> {:.3}",
+                d.rows(),
+                r.log_likelihood.first().copied().unwrap_or(f64::NAN),
+                r.log_likelihood.last().copied().unwrap_or(f64::NAN)
+            );
+            norm = r.norm;
+        }
         let metrics = MetricsLog::open(run_dir)?;
         let mut l = Self {
             batch: Batch::new(spec.obs_dim, spec.action_space.dim()),
@@ -120,6 +147,7 @@ impl<S: Service> Learner<S> {
             ports,
             spec,
             trpo,
+            algo,
             rms,
             norm,
             version: 0,
@@ -296,6 +324,9 @@ impl<S: Service> Learner<S> {
                 });
             }
         }
+        if self.algo.is_offline() {
+            return Ok(LearnerPoll::Finished);
+        }
         if self.actors.is_empty() {
             let since = *self.no_actor_since.get_or_insert(now);
             if now.duration_since(since) > 2 * timeout {
@@ -335,7 +366,7 @@ impl<S: Service> Learner<S> {
     fn update(&mut self) -> Result<(), LearnerError> {
         let t0 = Instant::now();
         let n = self.batch.len();
-        let rewards = self.batch.env_rewards.clone();
+        let (rewards, algo_metrics) = self.algo.rewards(&self.batch, &mut self.rng);
         let stats = self
             .trpo
             .update(&self.batch, &rewards, &self.norm, &mut self.rng);
@@ -420,6 +451,9 @@ impl<S: Service> Learner<S> {
         if let Some(m) = ep_mean {
             rec["charts/episodic_return"] = json!(m);
         }
+        for (k, v) in algo_metrics {
+            rec[k] = v;
+        }
         if let Some(r) = &eval {
             rec["charts/eval_return"] = json!(r.mean);
             rec["charts/eval_return_std"] = json!(r.std);
@@ -442,8 +476,12 @@ impl<S: Service> Learner<S> {
         Ok(())
     }
 
-    /// Deterministic evaluation of the current policy with the current normaliser.
+    /// Deterministic evaluation of the current policy with the current normaliser (uniform
+    /// random actions for `--algo random`).
     pub fn evaluate(&self, episodes: usize, seed: u64) -> Result<EvalResult, LearnerError> {
+        if let Algo::Random = self.algo {
+            return Ok(evaluate_random(self.cfg.env_id(), episodes, seed)?);
+        }
         Ok(evaluate(
             &self.trpo.policy,
             &self.norm,

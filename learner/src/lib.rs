@@ -2,11 +2,17 @@
 //!
 //! - [`rollout`]: fragments gathered into a batch, per-env segments for GAE;
 //! - [`trpo`]: the TRPO update, top to bottom;
+//! - [`dail_gan`]: DAIL-GAN's F, G, D and reward, top to bottom;
+//! - [`algo`]: which reward each algorithm trains on (env, constant, DAIL-GAN, GAIL) and BC / random;
+//! - [`bc`]: behavioural cloning;
 //! - [`learner`]: receive, keep the current version only, update, broadcast;
 //! - [`run_files`]: metrics log, saved policy and summary of a run directory.
 //!
 //! Architecture Invariant: the learner never trains on environment steps it takes itself; it
 //! steps environments only to evaluate.
+pub mod algo;
+pub mod bc;
+pub mod dail_gan;
 pub mod error;
 pub mod learner;
 pub mod rollout;

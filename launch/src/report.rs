@@ -1,0 +1,247 @@
+//! `dail report`: runs (or collects) every (task, method, seed) and writes a markdown table like
+//! the paper's Table 3, with the paper's numbers beside ours, plus `results.json`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use dail_learner::run_files::{read_json, Summary, SUMMARY_FILE};
+use serde_json::json;
+
+use crate::cli::{ReportArgs, TrainArgs};
+
+/// One column of the report: an algorithm plus config overrides.
+#[derive(Debug, Clone)]
+pub struct Method {
+    /// Column label.
+    pub label: &'static str,
+    /// `--algo`.
+    pub algo: &'static str,
+    /// Extra TOML applied on top of the task defaults.
+    pub toml: &'static str,
+}
+
+/// The methods of the report, in column order.
+pub const METHODS: [Method; 7] = [
+    Method {
+        label: "trpo",
+        algo: "trpo",
+        toml: "",
+    },
+    Method {
+        label: "dail-gan",
+        algo: "dail-gan",
+        toml: "",
+    },
+    Method {
+        label: "dail-gan-neutral",
+        algo: "dail-gan",
+        toml: "[dail_gan]\nreward = \"sign_neutral\"\n",
+    },
+    Method {
+        label: "gail",
+        algo: "gail",
+        toml: "",
+    },
+    Method {
+        label: "bc",
+        algo: "bc",
+        toml: "",
+    },
+    Method {
+        label: "const-reward",
+        algo: "const-reward",
+        toml: "",
+    },
+    Method {
+        label: "random",
+        algo: "random",
+        toml: "",
+    },
+];
+
+/// The paper's Table 3 (TRPO, GAMA-PA, DAIL-GAN: mean ± std over 100 episodes).
+pub fn paper(task: &str) -> Option<[(f64, f64); 3]> {
+    match task {
+        "pendulum-acrobot" => Some([(-63.18, 7.05), (-386.31, 49.20), (-83.31, 32.61)]),
+        "pendulum-cartpole" => Some([(497.13, 28.56), (144.03, 89.09), (289.74, 171.21)]),
+        "acrobot-cartpole" => Some([(497.13, 28.56), (93.05, 88.97), (153.86, 81.79)]),
+        _ => None,
+    }
+}
+
+/// Default tasks of the report.
+pub const REPORT_TASKS: [&str; 4] = [
+    "pendulum-acrobot",
+    "pendulum-cartpole",
+    "acrobot-cartpole",
+    "acrobot-pendulum",
+];
+
+/// Pooled mean and std over seeds with equal episode counts.
+fn pooled(s: &[Summary]) -> (f64, f64) {
+    let n = s.len().max(1) as f64;
+    let mean = s.iter().map(|x| x.eval_mean).sum::<f64>() / n;
+    let second = s
+        .iter()
+        .map(|x| x.eval_std * x.eval_std + x.eval_mean * x.eval_mean)
+        .sum::<f64>()
+        / n;
+    (mean, (second - mean * mean).max(0.0).sqrt())
+}
+
+fn run_dir(out: &Path, task: &str, m: &Method, seed: u64) -> PathBuf {
+    out.join("runs").join(format!("{task}-{}-s{seed}", m.label))
+}
+
+/// `dail report`.
+pub fn report(a: ReportArgs) -> Result<()> {
+    let tasks: Vec<String> = if a.tasks.is_empty() {
+        REPORT_TASKS.iter().map(|s| s.to_string()).collect()
+    } else {
+        a.tasks.clone()
+    };
+    let methods: Vec<Method> = if a.methods.is_empty() {
+        METHODS.to_vec()
+    } else {
+        a.methods
+            .iter()
+            .map(|l| {
+                METHODS
+                    .iter()
+                    .find(|m| m.label == l)
+                    .cloned()
+                    .with_context(|| {
+                        format!(
+                            "unknown method '{l}' (expected one of: {})",
+                            METHODS.map(|m| m.label).join(", ")
+                        )
+                    })
+            })
+            .collect::<Result<_>>()?
+    };
+    for t in &tasks {
+        dail_common::config::task(t)?;
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let mut results: BTreeMap<(String, &'static str), Vec<Summary>> = BTreeMap::new();
+    for task in &tasks {
+        for m in &methods {
+            for seed in &a.seeds {
+                let dir = run_dir(&a.out, task, m, *seed);
+                if !dir.join(SUMMARY_FILE).is_file() {
+                    if a.collect_only {
+                        continue;
+                    }
+                    let _ = std::fs::remove_dir_all(&dir);
+                    let cfg_path = a.out.join("configs").join(format!("{}.toml", m.label));
+                    std::fs::create_dir_all(cfg_path.parent().expect("has parent"))?;
+                    std::fs::write(&cfg_path, m.toml)?;
+                    eprintln!("dail report: {task} {} seed {seed}", m.label);
+                    crate::supervisor::train(TrainArgs {
+                        task: Some(task.clone()),
+                        algo: Some(m.algo.into()),
+                        actors: Some(a.actors),
+                        seed: Some(*seed),
+                        config: Some(cfg_path),
+                        out: Some(dir.clone()),
+                        total_steps: None,
+                    })
+                    .with_context(|| format!("{task} {} seed {seed}", m.label))?;
+                }
+                let s: Summary = read_json(&dir.join(SUMMARY_FILE))?;
+                results.entry((task.clone(), m.label)).or_default().push(s);
+            }
+        }
+    }
+    let md = markdown(&tasks, &methods, &results, &a);
+    std::fs::write(a.out.join("report.md"), &md)?;
+    let mut rows = vec![];
+    for ((task, label), runs) in &results {
+        let (mean, std) = pooled(runs);
+        rows.push(json!({
+            "task": task, "method": label, "mean": mean, "std": std,
+            "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
+            "per_seed_mean": runs.iter().map(|r| r.eval_mean).collect::<Vec<_>>(),
+            "episodes_per_seed": runs.first().map(|r| r.eval_episodes),
+            "wall_seconds": runs.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
+            "env_steps": runs.iter().map(|r| r.env_steps_trained).collect::<Vec<_>>(),
+            "paper": paper(task).map(|p| json!({"trpo": p[0], "gama_pa": p[1], "dail_gan": p[2]})),
+        }));
+    }
+    std::fs::write(
+        a.out.join("results.json"),
+        serde_json::to_string_pretty(&json!({"results": rows}))? + "\n",
+    )?;
+    print!("{md}");
+    Ok(())
+}
+
+fn markdown(
+    tasks: &[String],
+    methods: &[Method],
+    results: &BTreeMap<(String, &'static str), Vec<Summary>>,
+    a: &ReportArgs,
+) -> String {
+    let seeds: Vec<String> = a.seeds.iter().map(|s| s.to_string()).collect();
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "Mean ± std of the return over {} seeds × 100 deterministic episodes (learner domain).\n\
+         Command: `dail report --seeds {} --actors {} --out {}`{}. Paper: Nguyen Duc et al. 2021, Table 3.\n",
+        a.seeds.len(),
+        seeds.join(" "),
+        a.actors,
+        a.out.display(),
+        if a.tasks.is_empty() { String::new() } else { format!(" --tasks {}", a.tasks.join(" ")) },
+    );
+    let mut head = "| task | paper TRPO | paper GAMA-PA | paper DAIL-GAN |".to_string();
+    let mut rule = "|---|---|---|---|".to_string();
+    for m in methods {
+        let _ = write!(head, " {} |", m.label);
+        rule.push_str("---|");
+    }
+    let _ = writeln!(md, "{head}\n{rule}");
+    for t in tasks {
+        let mut row = format!("| {t} |");
+        match paper(t) {
+            Some(p) => {
+                for (m, s) in p {
+                    let _ = write!(row, " {m:.2} ± {s:.2} |");
+                }
+            }
+            None => row.push_str(" — | — | — |"),
+        }
+        for m in methods {
+            match results.get(&(t.clone(), m.label)) {
+                Some(runs) if !runs.is_empty() => {
+                    let (mean, std) = pooled(runs);
+                    let _ = write!(row, " {mean:.2} ± {std:.2} |");
+                }
+                _ => row.push_str(" — |"),
+            }
+        }
+        let _ = writeln!(md, "{row}");
+    }
+    let _ = writeln!(
+        md,
+        "\nWall seconds per run (mean over seeds; training, learner start to stop):\n"
+    );
+    let wall_head = head.replace("paper TRPO | paper GAMA-PA | paper DAIL-GAN |", " | | |");
+    let _ = writeln!(md, "{wall_head}\n{rule}");
+    for t in tasks {
+        let mut row = format!("| {t} | | | |");
+        for m in methods {
+            match results.get(&(t.clone(), m.label)) {
+                Some(runs) if !runs.is_empty() => {
+                    let w = runs.iter().map(|r| r.wall_seconds).sum::<f64>() / runs.len() as f64;
+                    let _ = write!(row, " {w:.1} |");
+                }
+                _ => row.push_str(" — |"),
+            }
+        }
+        let _ = writeln!(md, "{row}");
+    }
+    md
+}

@@ -1,0 +1,202 @@
+//! Where the policy's reward comes from, per algorithm — the only place that decides it.
+//!
+//! | `--algo`       | reward of learner row (s_t, a_t)                         | data it learns from |
+//! |----------------|----------------------------------------------------------|---------------------|
+//! | `trpo`         | the environment's reward (the paper's upper bound)        | env reward |
+//! | `const-reward` | 1 per step (survival-bias control)                        | nothing |
+//! | `dail-gan`     | D(F(s, a)) as configured in `[dail_gan]`                  | expert-domain demos |
+//! | `gail`         | same-domain discriminator on (s, a) (`[gail]`)            | learner-domain demos |
+//! | `bc`           | — (offline: maximum likelihood on the demos, no updates)  | learner-domain demos |
+//! | `random`       | — (uniform random actions, no training)                   | nothing |
+//!
+//! Architecture Invariant: imitation algorithms never read [`Batch::env_rewards`]; actors send
+//! the env reward for logging and for `trpo` only (a test replaces it by garbage and checks
+//! that updates are bit-identical).
+
+use std::path::Path;
+
+use dail_actor::env::{ActionSpace, EnvSpec};
+use dail_common::config::Config;
+use dail_common::demos::{DemoExpectation, Demos};
+use rand::Rng;
+use serde_json::{json, Map, Value};
+
+use crate::dail_gan::{ActionKind, DailGan, DomainDims, Transitions};
+use crate::error::LearnerError;
+use crate::rollout::Batch;
+
+/// Demonstration rows with their within-episode step indices.
+#[derive(Debug, Clone)]
+pub struct DemoRows {
+    /// The loaded demonstrations.
+    pub demos: Demos,
+    /// Step index of every row.
+    pub t: Vec<u32>,
+}
+
+impl DemoRows {
+    /// Loads and validates `path` against `spec`, keeping at most `max_episodes` (0: all).
+    pub fn load(path: &str, spec: &EnvSpec, max_episodes: usize) -> Result<Self, LearnerError> {
+        let discrete = match spec.action_space {
+            ActionSpace::Discrete(n) => Some(n),
+            ActionSpace::Box { .. } => None,
+        };
+        let expect = DemoExpectation {
+            env_id: spec.id,
+            obs_dim: spec.obs_dim,
+            act_dim: spec.action_space.dim(),
+            discrete_actions: discrete,
+        };
+        let mut demos = Demos::load(Path::new(path), &expect)
+            .map_err(|e| LearnerError::Demos(e.to_string()))?;
+        if max_episodes > 0 && demos.episodes() > max_episodes {
+            let (start, len) = demos.episode(max_episodes - 1);
+            let rows = start + len;
+            demos.observations.truncate(rows * spec.obs_dim);
+            demos.actions.truncate(rows * spec.action_space.dim());
+            demos.rewards.truncate(rows);
+            demos.episode_starts.truncate(max_episodes);
+            demos.episode_lengths.truncate(max_episodes);
+            demos.meta.episodes = max_episodes;
+        }
+        let mut t = Vec::with_capacity(demos.rows());
+        for i in 0..demos.episodes() {
+            let (_, len) = demos.episode(i);
+            t.extend(0..len as u32);
+        }
+        Ok(Self { demos, t })
+    }
+
+    /// The rows as [`Transitions`].
+    pub fn transitions(&self) -> Transitions<'_> {
+        Transitions {
+            obs: &self.demos.observations,
+            actions: &self.demos.actions,
+            t: &self.t,
+            len: self.demos.rows(),
+        }
+    }
+}
+
+/// The domain shape of an env, as DAIL-GAN sees it.
+pub fn domain(spec: &EnvSpec) -> DomainDims {
+    DomainDims {
+        obs_dim: spec.obs_dim,
+        action: match &spec.action_space {
+            ActionSpace::Discrete(n) => ActionKind::Discrete(*n),
+            ActionSpace::Box { low, high } => ActionKind::Continuous {
+                dim: low.len(),
+                low: low.clone(),
+                high: high.clone(),
+            },
+        },
+    }
+}
+
+/// The reward source of a run.
+pub enum Algo {
+    /// The environment's reward.
+    Trpo,
+    /// A constant 1 per step.
+    ConstReward,
+    /// DAIL-GAN from expert-domain demonstrations.
+    DailGan {
+        /// F, G, D.
+        gan: Box<DailGan>,
+        /// Expert-domain demonstrations.
+        expert: DemoRows,
+    },
+    /// Same-domain GAIL from learner-domain demonstrations.
+    Gail {
+        /// The discriminator (DAIL-GAN's machinery with both domains equal, see `[gail]`).
+        gan: Box<DailGan>,
+        /// Learner-domain demonstrations.
+        expert: DemoRows,
+    },
+    /// Behavioural cloning (offline).
+    Bc,
+    /// Uniform random actions (no training).
+    Random,
+}
+
+impl Algo {
+    /// Builds the reward source of `cfg` for a learner domain `learner`, with `expert` the
+    /// expert domain's spec.
+    pub fn new(
+        cfg: &Config,
+        expert: &EnvSpec,
+        learner: &EnvSpec,
+        rng: &mut impl Rng,
+    ) -> Result<Self, LearnerError> {
+        Ok(match cfg.algo.as_str() {
+            "trpo" => Algo::Trpo,
+            "const-reward" => Algo::ConstReward,
+            "bc" => Algo::Bc,
+            "random" => Algo::Random,
+            "dail-gan" => {
+                let rows = DemoRows::load(&cfg.demos.expert, expert, cfg.demos.max_episodes)?;
+                let gan = DailGan::new(cfg.dail_gan.clone(), domain(expert), domain(learner), rng);
+                Algo::DailGan {
+                    gan: Box::new(gan),
+                    expert: rows,
+                }
+            }
+            "gail" => {
+                let rows = DemoRows::load(&cfg.demos.learner, learner, cfg.demos.max_episodes)?;
+                let gan = DailGan::new(cfg.gail.clone(), domain(learner), domain(learner), rng);
+                Algo::Gail {
+                    gan: Box::new(gan),
+                    expert: rows,
+                }
+            }
+            other => unreachable!("validated algo {other}"),
+        })
+    }
+
+    /// True for algorithms that do not train on rollouts.
+    pub fn is_offline(&self) -> bool {
+        matches!(self, Algo::Bc | Algo::Random)
+    }
+
+    /// Per-row rewards for `batch` (training the discriminator first where there is one), and
+    /// namespaced metrics.
+    pub fn rewards(&mut self, batch: &Batch, rng: &mut impl Rng) -> (Vec<f32>, Map<String, Value>) {
+        let mut m = Map::new();
+        let n = batch.len();
+        let rewards = match self {
+            Algo::Trpo => batch.env_rewards.clone(),
+            Algo::ConstReward => vec![1.0; n],
+            Algo::DailGan { gan, expert } | Algo::Gail { gan, expert } => {
+                let learner = Transitions {
+                    obs: &batch.obs,
+                    actions: &batch.actions,
+                    t: &batch.episode_step,
+                    len: n,
+                };
+                let s = gan.train(&expert.transitions(), &learner, rng);
+                m.insert("losses/discriminator".into(), json!(s.loss_d));
+                m.insert("losses/gan".into(), json!(s.loss_gan));
+                m.insert("losses/feature".into(), json!(s.loss_f));
+                m.insert("losses/feature_generator".into(), json!(s.loss_fg));
+                m.insert("gan/d_expert".into(), json!(s.d_expert));
+                m.insert("gan/d_learner".into(), json!(s.d_learner));
+                m.insert("gan/d_generated".into(), json!(s.d_generated));
+                m.insert("gan/pair_step_gap".into(), json!(s.pair_step_gap));
+                let r = gan.reward(&learner);
+                let neutral = gan.reward_sign_neutral(&learner);
+                m.insert("charts/reward_mean".into(), json!(mean(&r)));
+                m.insert(
+                    "charts/reward_sign_neutral_mean".into(),
+                    json!(mean(&neutral)),
+                );
+                r
+            }
+            Algo::Bc | Algo::Random => vec![0.0; n],
+        };
+        (rewards, m)
+    }
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
+}
