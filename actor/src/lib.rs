@@ -1,6 +1,6 @@
 //! Actor side of DAIL-GAN: environments, the rollout worker and deterministic evaluation.
 //!
-//! - [`env`]: CartPole-v1, Acrobot-v1 and Pendulum-v1 exactly as Gymnasium 1.x defines them;
+//! - [`env`](mod@env): CartPole-v1, Acrobot-v1 and Pendulum-v1 exactly as Gymnasium 1.x defines them;
 //! - [`worker`]: the actor process — env copies, batched policy forward, fragments into shared
 //!   memory, weights from the learner;
 //! - [`eval`]: deterministic evaluation episodes;

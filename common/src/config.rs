@@ -42,6 +42,8 @@ pub struct Config {
     pub demos: DemosConfig,
     /// Behavioural cloning.
     pub bc: BcConfig,
+    /// The constant-reward control.
+    pub const_reward: ConstRewardConfig,
     /// DAIL-GAN (see `docs/dail-gan.md`).
     pub dail_gan: DailGanConfig,
     /// Same-domain GAIL: DAIL-GAN's discriminator machinery with both domains equal, F trained
@@ -135,7 +137,7 @@ pub struct TrpoConfig {
 
 /// Demonstration files (`.npz` + `<stem>.json`, see `dail_common::demos`). Relative paths are
 /// resolved against the working directory of `dail train` and stored absolute.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DemosConfig {
     /// Expert-domain demonstrations (DAIL-GAN). Empty: `demos/<expert env>.npz`.
@@ -158,13 +160,18 @@ pub struct BcConfig {
     pub minibatch: usize,
 }
 
-impl Default for DemosConfig {
+/// The constant-reward control (`--algo const-reward`): TRPO on a reward that carries no
+/// information about the task. +1 pays for surviving, −1 pays for ending early.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ConstRewardConfig {
+    /// Reward of every step.
+    pub value: f32,
+}
+
+impl Default for ConstRewardConfig {
     fn default() -> Self {
-        Self {
-            expert: String::new(),
-            learner: String::new(),
-            max_episodes: 0,
-        }
+        Self { value: 1.0 }
     }
 }
 
@@ -212,6 +219,7 @@ impl Default for Config {
             trpo: TrpoConfig::default(),
             demos: DemosConfig::default(),
             bc: BcConfig::default(),
+            const_reward: ConstRewardConfig::default(),
             dail_gan: DailGanConfig::default(),
             gail: DailGanConfig::gail(),
             transport: TransportConfig::default(),
@@ -375,6 +383,19 @@ impl Config {
         Ok(c)
     }
 
+    /// The defaults for `task` and `algo`: imitation algorithms and the controls train for a
+    /// fixed budget of 100k env steps and never stop early on the environment's return (that
+    /// would select them by the reward they must not see); `trpo` stops at the solved threshold.
+    pub fn for_task_algo(task: &str, algo: &str) -> Result<Self, CommonError> {
+        let mut c = Self::for_task(task)?;
+        c.algo = algo.to_string();
+        if algo != "trpo" {
+            c.run.target_return = None;
+            c.run.total_env_steps = 100_000;
+        }
+        Ok(c)
+    }
+
     /// Parses a TOML document on top of the task defaults. The task is read first (from the
     /// document, else `default_task`) so that keys the user leaves out take that task's defaults.
     pub fn from_toml_str(
@@ -391,10 +412,17 @@ impl Config {
             .and_then(|t| t.as_str())
             .unwrap_or(default_task)
             .to_string();
+        let algo = value
+            .get("algo")
+            .and_then(|t| t.as_str())
+            .unwrap_or("trpo")
+            .to_string();
         let mut base =
-            toml::Value::try_from(Config::for_task(&task)?).map_err(|e| CommonError::Config {
-                origin: origin.to_string(),
-                msg: e.to_string(),
+            toml::Value::try_from(Config::for_task_algo(&task, &algo)?).map_err(|e| {
+                CommonError::Config {
+                    origin: origin.to_string(),
+                    msg: e.to_string(),
+                }
             })?;
         merge(&mut base, value);
         let cfg: Config = base
@@ -510,7 +538,8 @@ impl Config {
                 "must exceed transport.heartbeat_ms (> 0)",
             );
         }
-        if self.bc.epochs == 0 || self.bc.minibatch == 0 || !(self.bc.lr > 0.0) {
+        if self.bc.epochs == 0 || self.bc.minibatch == 0 || self.bc.lr.is_nan() || self.bc.lr <= 0.0
+        {
             return bad("bc", "epochs, minibatch and lr must be positive");
         }
         if let Err(e) = self.dail_gan.validate() {

@@ -38,13 +38,13 @@ pub struct DailGanConfig {
     pub gan_learner: GanLearner,
     /// What F (and G) do with the GAN term.
     pub feature_objective: FeatureObjective,
-    /// The reward form returned by [`DailGan::reward`].
+    /// The reward form returned by `DailGan::reward` (dail-learner).
     pub reward: RewardForm,
     /// Divide rewards by the batch's root mean square (not centred, so signs survive).
     pub normalize_reward: bool,
-    /// D minibatch steps per [`DailGan::train`] call.
+    /// D minibatch steps per `DailGan::train` call.
     pub d_steps: usize,
-    /// F/G minibatch steps per [`DailGan::train`] call (interleaved with D's, F/G first).
+    /// F/G minibatch steps per `DailGan::train` call (interleaved with D's, F/G first).
     pub fg_steps: usize,
     /// Rows per minibatch, per domain (a smaller batch is used whole).
     pub minibatch: usize,
@@ -179,7 +179,7 @@ impl HiddenActivation {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum InputMode {
-    /// `shared` when both domains have identical [`DomainDims`], else `disjoint`.
+    /// `shared` when both domains have identical dimensions, else `disjoint`.
     Auto,
     /// Both domains zero-padded into the same slots `[s | a | flag]`.
     Shared,

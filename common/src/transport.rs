@@ -178,7 +178,8 @@ pub fn open_services<S: Service>(
         .max_subscribers(max_ports)
         .max_nodes(max_nodes)
         .subscriber_max_buffer_size(2)
-        .subscriber_max_borrowed_samples(1)
+        // `latest_weights` holds the newest sample while it receives the next one.
+        .subscriber_max_borrowed_samples(2)
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create_with_attributes(&attrs)

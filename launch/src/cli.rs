@@ -83,7 +83,7 @@ pub struct TrainArgs {
     /// TOML config file (task defaults, then this file, then the flags above).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Run directory (default: runs/<task>-<algo>-s<seed>-<time>).
+    /// Run directory (default: runs/TASK-ALGO-sSEED-TIME).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Upper bound on trained env steps (overrides `run.total_env_steps`).
@@ -204,7 +204,7 @@ pub struct ReportArgs {
     /// Tasks (default: pendulum-acrobot pendulum-cartpole acrobot-cartpole acrobot-pendulum).
     #[arg(long, num_args = 1..)]
     pub tasks: Vec<String>,
-    /// Methods (default: all: trpo dail-gan dail-gan-neutral gail bc const-reward random).
+    /// Methods (default: all: trpo dail-gan dail-gan-neutral dail-gan-coop gail bc const+1 const-1 random).
     #[arg(long, num_args = 1..)]
     pub methods: Vec<String>,
     /// Seeds.

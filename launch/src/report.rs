@@ -23,7 +23,7 @@ pub struct Method {
 }
 
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 7] = [
+pub const METHODS: [Method; 9] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -40,6 +40,11 @@ pub const METHODS: [Method; 7] = [
         toml: "[dail_gan]\nreward = \"sign_neutral\"\n",
     },
     Method {
+        label: "dail-gan-coop",
+        algo: "dail-gan",
+        toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\n",
+    },
+    Method {
         label: "gail",
         algo: "gail",
         toml: "",
@@ -50,9 +55,14 @@ pub const METHODS: [Method; 7] = [
         toml: "",
     },
     Method {
-        label: "const-reward",
+        label: "const+1",
         algo: "const-reward",
-        toml: "",
+        toml: "[const_reward]\nvalue = 1.0\n",
+    },
+    Method {
+        label: "const-1",
+        algo: "const-reward",
+        toml: "[const_reward]\nvalue = -1.0\n",
     },
     Method {
         label: "random",

@@ -7,7 +7,7 @@ use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -25,6 +25,20 @@ pub const READY_FILE: &str = "learner.ready";
 const LEARNER_START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long children get to exit after shutdown or Ctrl-C before they are killed.
 const EXIT_GRACE: Duration = Duration::from_secs(15);
+
+/// The process-wide Ctrl-C flag; the handler is installed once (`dail report` and `dail demos`
+/// train several runs in one process).
+fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    if let Some(f) = FLAG.get() {
+        return Ok(Arc::clone(f));
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    let handler_flag = Arc::clone(&flag);
+    ctrlc::set_handler(move || handler_flag.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    Ok(Arc::clone(FLAG.get_or_init(|| flag)))
+}
 
 /// Resolves the configuration: task defaults, then the config file, then the flags.
 pub fn resolve_config(a: &TrainArgs) -> Result<Config> {
@@ -224,12 +238,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let dir = a.out.clone().unwrap_or_else(|| default_out(&cfg));
     let run_id = new_run_id(&cfg);
     prepare_run_dir(&dir, &cfg, &run_id)?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    {
-        let flag = Arc::clone(&interrupted);
-        ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-            .context("installing the Ctrl-C handler")?;
-    }
+    let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
     eprintln!(
         "dail: training {} with {} on {} actor(s), seed {} -> {}",

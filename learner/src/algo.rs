@@ -3,7 +3,7 @@
 //! | `--algo`       | reward of learner row (s_t, a_t)                         | data it learns from |
 //! |----------------|----------------------------------------------------------|---------------------|
 //! | `trpo`         | the environment's reward (the paper's upper bound)        | env reward |
-//! | `const-reward` | 1 per step (survival-bias control)                        | nothing |
+//! | `const-reward` | `[const_reward] value` per step (+1: survival-bias control) | nothing |
 //! | `dail-gan`     | D(F(s, a)) as configured in `[dail_gan]`                  | expert-domain demos |
 //! | `gail`         | same-domain discriminator on (s, a) (`[gail]`)            | learner-domain demos |
 //! | `bc`           | — (offline: maximum likelihood on the demos, no updates)  | learner-domain demos |
@@ -97,8 +97,8 @@ pub fn domain(spec: &EnvSpec) -> DomainDims {
 pub enum Algo {
     /// The environment's reward.
     Trpo,
-    /// A constant 1 per step.
-    ConstReward,
+    /// A constant per step (`[const_reward] value`).
+    ConstReward(f32),
     /// DAIL-GAN from expert-domain demonstrations.
     DailGan {
         /// F, G, D.
@@ -130,7 +130,7 @@ impl Algo {
     ) -> Result<Self, LearnerError> {
         Ok(match cfg.algo.as_str() {
             "trpo" => Algo::Trpo,
-            "const-reward" => Algo::ConstReward,
+            "const-reward" => Algo::ConstReward(cfg.const_reward.value),
             "bc" => Algo::Bc,
             "random" => Algo::Random,
             "dail-gan" => {
@@ -165,7 +165,7 @@ impl Algo {
         let n = batch.len();
         let rewards = match self {
             Algo::Trpo => batch.env_rewards.clone(),
-            Algo::ConstReward => vec![1.0; n],
+            Algo::ConstReward(v) => vec![*v; n],
             Algo::DailGan { gan, expert } | Algo::Gail { gan, expert } => {
                 let learner = Transitions {
                     obs: &batch.obs,
@@ -199,4 +199,109 @@ impl Algo {
 
 fn mean(v: &[f32]) -> f64 {
     v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rollout::Segment;
+    use crate::trpo::Trpo;
+    use dail_actor::env::env_spec;
+    use dail_actor::policy_for;
+    use dail_common::nn::Mlp;
+    use dail_common::normalizer::ObsNormalizer;
+    use rand::SeedableRng;
+
+    fn repo_demo(name: &str) -> String {
+        let p = format!("{}/../demos/{name}.npz", env!("CARGO_MANIFEST_DIR"));
+        assert!(
+            Path::new(&p).is_file(),
+            "{p} missing: it is committed; regenerate with `dail demos --env {name} --out demos/{name}.npz`"
+        );
+        p
+    }
+
+    /// A CartPole batch of random rows; `garbage` fills the env rewards with nonsense.
+    fn batch(garbage: bool) -> Batch {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let n = 300;
+        let mut b = Batch::new(4, 1);
+        for i in 0..n {
+            for _ in 0..4 {
+                b.obs.push(rng.gen_range(-0.2..0.2));
+                b.next_obs.push(rng.gen_range(-0.2..0.2));
+            }
+            b.actions.push(f32::from(rng.gen_bool(0.5)));
+            b.actor_logp.push(-std::f32::consts::LN_2);
+            b.env_rewards
+                .push(if garbage { 1e6 * (i as f32).sin() } else { 1.0 });
+            b.episode_step.push((i % 100) as u32);
+            b.terminated.push(i % 100 == 99);
+            b.truncated.push(false);
+        }
+        b.segments.push(Segment { start: 0, len: n });
+        b
+    }
+
+    fn run(algo_name: &str, garbage: bool) -> (Vec<f32>, Vec<f32>) {
+        let mut cfg = Config::for_task_algo("pendulum-cartpole", algo_name).unwrap();
+        cfg.demos.expert = repo_demo("pendulum");
+        cfg.demos.learner = repo_demo("cartpole");
+        let (e, l) = (
+            env_spec("Pendulum-v1").unwrap(),
+            env_spec("CartPole-v1").unwrap(),
+        );
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let mut algo = Algo::new(&cfg, &e, &l, &mut rng).unwrap();
+        let policy = policy_for(&cfg, &l, &mut rng);
+        let value = Mlp::new(&[4, 64, 64, 1], cfg.policy.activation, 1.0, &mut rng);
+        let mut trpo = Trpo::new(policy, value, cfg.trpo.clone());
+        let b = batch(garbage);
+        let (rewards, _) = algo.rewards(&b, &mut rng);
+        trpo.update(&b, &rewards, &ObsNormalizer::identity(4), &mut rng);
+        (rewards, trpo.policy.params())
+    }
+
+    /// Imitation algorithms never see the env reward: garbage in its place changes nothing.
+    #[test]
+    fn imitation_updates_ignore_env_rewards() {
+        for algo in ["dail-gan", "gail", "const-reward"] {
+            let (r1, p1) = run(algo, false);
+            let (r2, p2) = run(algo, true);
+            assert_eq!(r1, r2, "{algo}: rewards depend on the env reward");
+            assert_eq!(p1, p2, "{algo}: policy update depends on the env reward");
+        }
+        // And the check has teeth: TRPO on the true reward does see it.
+        let (_, p1) = run("trpo", false);
+        let (_, p2) = run("trpo", true);
+        assert_ne!(p1, p2);
+    }
+
+    #[test]
+    fn missing_demos_are_a_clear_error() {
+        let mut cfg = Config::for_task_algo("pendulum-cartpole", "dail-gan").unwrap();
+        cfg.demos.expert = "/nonexistent/pendulum.npz".into();
+        let (e, l) = (
+            env_spec("Pendulum-v1").unwrap(),
+            env_spec("CartPole-v1").unwrap(),
+        );
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        let err = match Algo::new(&cfg, &e, &l, &mut rng) {
+            Ok(_) => panic!("missing demos accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains("/nonexistent/pendulum.npz"), "{err}");
+    }
+
+    #[test]
+    fn demos_of_the_wrong_domain_are_refused() {
+        let mut cfg = Config::for_task_algo("pendulum-cartpole", "dail-gan").unwrap();
+        cfg.demos.expert = repo_demo("cartpole");
+        let (e, l) = (
+            env_spec("Pendulum-v1").unwrap(),
+            env_spec("CartPole-v1").unwrap(),
+        );
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        assert!(Algo::new(&cfg, &e, &l, &mut rng).is_err());
+    }
 }

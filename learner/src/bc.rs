@@ -2,7 +2,7 @@
 //! under the policy, by Adam on minibatches. Observations are normalised with the demos' own
 //! statistics, which become the policy's normaliser.
 
-use dail_common::config::BcConfig;
+use dail_common::config::{BcConfig, PolicyConfig};
 use dail_common::nn::Adam;
 use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
 use dail_common::policy::Policy;
@@ -18,23 +18,23 @@ pub struct BcResult {
     pub log_likelihood: Vec<f64>,
 }
 
-/// Trains `policy` in place on `(obs, actions)` rows (`rows × obs_dim`, `rows × act_dim`).
+/// Trains `policy` in place on `(rows_obs, actions)` rows (`rows × obs_dim`, `rows × act_dim`);
+/// `obs` says whether and how observations are normalised.
 pub fn train(
     policy: &mut Policy,
-    obs: &[f32],
+    rows_obs: &[f32],
     actions: &[f32],
     rows: usize,
     cfg: &BcConfig,
-    obs_clip: f32,
-    normalize_obs: bool,
+    obs: &PolicyConfig,
     rng: &mut impl Rng,
 ) -> BcResult {
     let od = policy.obs_dim();
     let ad = policy.head.act_dim();
     let mut rms = RunningMeanStd::new(od);
-    rms.update_strided(obs, od, rows);
-    let norm = rms.snapshot(obs_clip, normalize_obs);
-    let x = norm.apply_strided(obs, od, 0, rows);
+    rms.update_strided(rows_obs, od, rows);
+    let norm = rms.snapshot(obs.obs_clip, obs.normalize_obs);
+    let x = norm.apply_strided(rows_obs, od, 0, rows);
     let mut params = policy.params();
     let mut opt = Adam::new(params.len(), cfg.lr);
     let mut idx: Vec<usize> = (0..rows).collect();
@@ -96,7 +96,15 @@ mod tests {
             lr: 3e-3,
             minibatch: 64,
         };
-        let r = train(&mut p, &obs, &actions, rows, &cfg, 10.0, true, &mut rng);
+        let r = train(
+            &mut p,
+            &obs,
+            &actions,
+            rows,
+            &cfg,
+            &PolicyConfig::default(),
+            &mut rng,
+        );
         assert!(r.log_likelihood.last().unwrap() > &r.log_likelihood[0]);
         let x = r.norm.apply_strided(&obs, 2, 0, rows);
         let mut a = vec![0.0; rows];

@@ -125,8 +125,7 @@ impl<S: Service> Learner<S> {
                 &d.actions,
                 d.rows(),
                 &cfg.bc,
-                cfg.policy.obs_clip,
-                cfg.policy.normalize_obs,
+                &cfg.policy,
                 &mut algo_rng,
             );
             tracing::info!(

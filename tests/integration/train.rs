@@ -129,3 +129,108 @@ fn stale_policy_fragments_are_dropped() {
         assert!(r["debug/logp_mismatch"].as_f64().unwrap() < 1e-3, "{r}");
     }
 }
+
+/// A short DAIL-GAN run (Pendulum demos → CartPole) through the real learner and actor
+/// processes: the discriminator trains, its metrics are logged, and the run finishes.
+#[test]
+fn dail_gan_short_run_through_real_processes() {
+    let dir = scratch("train-dail-gan");
+    let demos = format!("{}/../demos/pendulum.npz", env!("CARGO_MANIFEST_DIR"));
+    assert!(
+        std::path::Path::new(&demos).is_file(),
+        "{demos} missing: it is committed; regenerate with `dail demos --env pendulum --out demos/pendulum.npz`"
+    );
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\nactors = 2\n[run]\ntotal_env_steps = 6144\n[demos]\nexpert = \"{demos}\"\n"
+        ),
+    )
+    .unwrap();
+    let run = dir.join("run");
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(600),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["algo"], "dail-gan");
+    assert_eq!(s["task"], "pendulum-cartpole");
+    assert!(s["updates"].as_u64().unwrap() >= 6, "{s}");
+    assert!(
+        s["reached_target"] == false,
+        "imitation never stops on the env return: {s}"
+    );
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let recs: Vec<serde_json::Value> = metrics
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    for r in &recs {
+        for key in [
+            "losses/discriminator",
+            "losses/feature",
+            "gan/d_expert",
+            "charts/reward_mean",
+        ] {
+            assert!(
+                r[key].as_f64().is_some_and(f64::is_finite),
+                "{key} missing or not finite: {r}"
+            );
+        }
+    }
+}
+
+/// The controls and baselines run through the same pipeline and write the same summary.
+#[test]
+fn baselines_and_controls_run() {
+    let root = format!("{}/..", env!("CARGO_MANIFEST_DIR"));
+    for (algo, extra) in [
+        ("bc", ""),
+        ("random", ""),
+        ("gail", "[run]\ntotal_env_steps = 2048\n"),
+        ("const-reward", "[run]\ntotal_env_steps = 2048\n"),
+    ] {
+        let dir = scratch(&format!("baseline-{algo}"));
+        let cfg = dir.join("c.toml");
+        std::fs::write(
+            &cfg,
+            format!("task = \"acrobot-cartpole\"\nalgo = \"{algo}\"\nactors = 1\n{extra}[demos]\nexpert = \"{root}/demos/acrobot.npz\"\nlearner = \"{root}/demos/cartpole.npz\"\n"),
+        )
+        .unwrap();
+        let run = dir.join("run");
+        let out = run_dail(
+            &[
+                "train",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--out",
+                run.to_str().unwrap(),
+            ],
+            Duration::from_secs(600),
+        );
+        assert!(out.status.success(), "{algo}: {}", show(&out));
+        let s = read_json(&run.join("summary.json"));
+        assert_eq!(s["algo"], algo);
+        assert_eq!(s["eval_episodes"], 100);
+        let mean = s["eval_mean"].as_f64().unwrap();
+        assert!(
+            (8.0..=500.0).contains(&mean),
+            "{algo}: CartPole return {mean} out of range"
+        );
+        if algo == "random" {
+            // A uniform-random CartPole policy lasts about 22 steps.
+            assert!(mean < 40.0, "random policy scored {mean}");
+        }
+        if algo == "bc" {
+            assert_eq!(s["env_steps_trained"], 0, "BC trains offline");
+        }
+    }
+}
