@@ -2,9 +2,19 @@
 # The whole test suite, with every set-up step it needs, on a fresh machine:
 #   scripts/test.sh
 # Builds the `dail` binary (the integration tests launch it as learner and actor processes),
-# then runs every unit and integration test in release mode.
+# then runs every unit and integration test in release mode, and ends with one totals line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 cargo build --release --locked -p dail-launch
-cargo test --release --locked --workspace
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+set +e
+cargo test --release --locked --workspace 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+totals=$(awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+             END { printf "%d passed, %d failed", p, f }' "$log")
+echo
+echo "$totals"
+exit "$status"
