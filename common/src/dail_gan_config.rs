@@ -86,9 +86,13 @@ impl Default for DailGanConfig {
 impl DailGanConfig {
     /// Same-domain GAIL (Ho & Ermon 2016) on this machinery: F is trained with D
     /// (`cooperative`), so F∘D is one discriminator on (s, a); no L_F (`lambda = 0`), no domain
-    /// flag (it would give the label away), only rollout features in the GAN term.
+    /// flag (it would give the label away), only rollout features in the GAN term. The reward is
+    /// the discriminator logit `log D' − log(1 − D')` (`sign_neutral`), as the `imitation`
+    /// library's GAIL: a strictly positive `−log D` pays for surviving and made GAIL stall at
+    /// Acrobot's time limit on 3 of 5 seeds.
     pub fn gail() -> Self {
         Self {
+            reward: RewardForm::SignNeutral,
             lambda: 0.0,
             domain_flag: false,
             input_mode: InputMode::Shared,
