@@ -83,7 +83,7 @@ use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::TensorInfo;
-use safetensors::{Dtype, SafeTensorError, SafeTensors, View};
+use safetensors::{Dtype, SafeTensors, View};
 
 /// The format version this build writes and the newest it reads.
 pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
@@ -458,7 +458,10 @@ impl Checkpoint {
         };
         let n = u64::from_le_bytes(*prefix);
         if n > MAX_HEADER_LEN {
-            return Err(corrupt(path, format!("header length field {n} is implausible")));
+            return Err(corrupt(
+                path,
+                format!("header length field {n} is implausible"),
+            ));
         }
         if 8 + n > len {
             return Err(truncated(format!(
@@ -466,22 +469,28 @@ impl Checkpoint {
                 8 + n
             )));
         }
-        let (n, header) = match SafeTensors::read_metadata(bytes) {
-            Ok(ok) => ok,
-            Err(SafeTensorError::MetadataIncompleteBuffer) => {
-                // The header parsed, but the data is not exactly as long as it says.
-                let want = 8 + n + declared_data_len(&bytes[8..8 + n as usize]);
-                return Err(if want > len {
-                    truncated(format!("{len} bytes, but the header declares {want}"))
-                } else {
-                    corrupt(
+        // Compare the length the header declares with the file's before safetensors does, to
+        // tell a cut file from a damaged one (and to keep huge declared offsets away from its
+        // unchecked arithmetic).
+        if let Some(declared) = declared_data_len(&bytes[8..8 + n as usize]) {
+            match declared.checked_add(8 + n) {
+                Some(want) if want > len => {
+                    return Err(truncated(format!(
+                        "{len} bytes, but the header declares {want}"
+                    )))
+                }
+                Some(want) if want < len => {
+                    return Err(corrupt(
                         path,
-                        format!("{len} bytes, but the header declares {want}"),
-                    )
-                });
+                        format!("{len} bytes, but the header declares only {want}"),
+                    ))
+                }
+                Some(_) => {}
+                None => return Err(corrupt(path, "the header declares an impossible length")),
             }
-            Err(e) => return Err(corrupt(path, format!("not a valid safetensors file: {e}"))),
-        };
+        }
+        let (n, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| corrupt(path, format!("not a valid safetensors file: {e}")))?;
         let data = &bytes[8 + n..];
 
         let md: BTreeMap<String, String> = header
@@ -498,7 +507,9 @@ impl Checkpoint {
         if md.get("format").map(String::as_str) != Some(CHECKPOINT_FORMAT) {
             return Err(corrupt(
                 path,
-                format!("not a DAIL-GAN checkpoint (metadata \"format\" is not {CHECKPOINT_FORMAT:?})"),
+                format!(
+                    "not a DAIL-GAN checkpoint (metadata \"format\" is not {CHECKPOINT_FORMAT:?})"
+                ),
             ));
         }
         let version = get("format_version")?;
@@ -529,7 +540,10 @@ impl Checkpoint {
             if info.dtype != Dtype::F32 {
                 return Err(corrupt(
                     path,
-                    format!("tensor {name:?} has dtype {} (only F32 is written)", info.dtype),
+                    format!(
+                        "tensor {name:?} has dtype {} (only F32 is written)",
+                        info.dtype
+                    ),
                 ));
             }
             views.push((name.as_str(), info, slice));
@@ -575,7 +589,10 @@ impl Checkpoint {
             .map_err(|e| corrupt(path, format!("metadata \"tensor_order\": {e}")))?;
         let unique: BTreeSet<&str> = order.iter().map(String::as_str).collect();
         if unique.len() != order.len() || order.len() != views.len() {
-            return Err(corrupt(path, "tensor_order does not list the file's tensors"));
+            return Err(corrupt(
+                path,
+                "tensor_order does not list the file's tensors",
+            ));
         }
         let mut tensors = Vec::with_capacity(order.len());
         for name in order {
@@ -605,16 +622,17 @@ impl Checkpoint {
     }
 }
 
-/// The data length a (parsable) JSON header declares: the largest end offset of its tensors.
-fn declared_data_len(header: &[u8]) -> u64 {
+/// The data length a JSON header declares: the largest end offset of its tensors; `None` if
+/// the header is no JSON object (safetensors then says what is wrong).
+fn declared_data_len(header: &[u8]) -> Option<u64> {
     let Ok(serde_json::Value::Object(map)) = serde_json::from_slice(header) else {
-        return 0;
+        return None;
     };
-    map.iter()
+    let ends = map
+        .iter()
         .filter(|(k, _)| k.as_str() != "__metadata__")
-        .filter_map(|(_, v)| v.get("data_offsets")?.get(1)?.as_u64())
-        .max()
-        .unwrap_or(0)
+        .filter_map(|(_, v)| v.get("data_offsets")?.get(1)?.as_u64());
+    Some(ends.max().unwrap_or(0))
 }
 
 /// Makes a rename or deletion in `dir` durable.
@@ -652,7 +670,10 @@ pub fn list(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
         let Some(update) = entry.file_name().to_str().and_then(parse_file_name) else {
             continue;
         };
-        if entry.file_type().is_ok_and(|t| t.is_file() || t.is_symlink()) {
+        if entry
+            .file_type()
+            .is_ok_and(|t| t.is_file() || t.is_symlink())
+        {
             found.push((update, entry.path()));
         }
     }
@@ -694,5 +715,519 @@ pub fn newest_valid(
             count,
             newest: newest.to_string(),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// A fresh directory under the system temp dir, removed on drop.
+    struct TestDir(PathBuf);
+
+    impl TestDir {
+        fn new(tag: &str) -> Self {
+            static N: AtomicUsize = AtomicUsize::new(0);
+            let dir = std::env::temp_dir().join(format!(
+                "dail-ckpt-{tag}-{}-{}",
+                std::process::id(),
+                N.fetch_add(1, Ordering::Relaxed)
+            ));
+            let _ = fs::remove_dir_all(&dir);
+            fs::create_dir_all(&dir).unwrap();
+            Self(dir)
+        }
+    }
+
+    impl Drop for TestDir {
+        fn drop(&mut self) {
+            let _ = fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn sample(update: u64) -> Checkpoint {
+        let w: Vec<f32> = (0..12).map(|i| i as f32 * 0.37 - 1.5).collect();
+        Checkpoint {
+            task: "CartPole-v1".into(),
+            algo: "dail-gan".into(),
+            update,
+            policy_version: u64::MAX - 1,
+            env_steps: 9_007_199_254_740_993, // 2^53 + 1: not representable as f64
+            tensors: vec![
+                Tensor::new("policy.0.weight", vec![3, 4], w),
+                Tensor::new("policy.0.bias", vec![4], vec![0.0, -0.0, 1e-42, f32::MAX]),
+                Tensor::new(
+                    "adam.policy.0.bias.m",
+                    vec![4],
+                    vec![
+                        f32::NAN,
+                        f32::INFINITY,
+                        f32::NEG_INFINITY,
+                        f32::from_bits(0x7fc0_1234),
+                    ],
+                ),
+                Tensor::new("value.log_std", vec![], vec![-0.5]),
+                Tensor::new("d.empty", vec![0, 5], vec![]),
+                Tensor::new(
+                    "g.0.weight",
+                    vec![2, 1, 3],
+                    vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+                ),
+            ],
+            meta: json!({
+                "config": {"lr": 3e-4, "layers": [64, 64], "name": "line\n\"quoted\" ünï"},
+                "rng": {"learner": [u64::MAX, 12_345_678_901_234_567_890_u64]},
+                "normalizer": {"mean": [0.1, -2.5e-8], "count": 1_000_000},
+                "algo_state": {"lambda": 0.25, "phase": null, "marker": "markervalue"},
+                "adam_steps": {"policy": 42, "value": 42},
+            }),
+        }
+    }
+
+    /// Equality with tensors compared bit for bit (NaN payloads included).
+    fn assert_bit_exact(a: &Checkpoint, b: &Checkpoint) {
+        assert_eq!(
+            (
+                &a.task,
+                &a.algo,
+                a.update,
+                a.policy_version,
+                a.env_steps,
+                &a.meta
+            ),
+            (
+                &b.task,
+                &b.algo,
+                b.update,
+                b.policy_version,
+                b.env_steps,
+                &b.meta
+            )
+        );
+        assert_eq!(a.tensors.len(), b.tensors.len());
+        for (x, y) in a.tensors.iter().zip(&b.tensors) {
+            assert_eq!((&x.name, &x.shape), (&y.name, &y.shape));
+            let bits = |t: &Tensor| t.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(x), bits(y), "tensor {}", x.name);
+        }
+    }
+
+    /// The error is one line and names the file.
+    fn assert_names(e: &CheckpointError, path: &Path) {
+        let msg = e.to_string();
+        assert!(!msg.contains('\n'), "not one line: {msg}");
+        assert!(msg.contains(&path.display().to_string()), "no path: {msg}");
+    }
+
+    fn updates(paths: &[PathBuf]) -> Vec<u64> {
+        paths
+            .iter()
+            .map(|p| parse_file_name(p.file_name().unwrap().to_str().unwrap()).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn round_trip_is_bit_exact() {
+        let dir = TestDir::new("roundtrip");
+        let ck = sample(1234);
+        let path = ck.write(&dir.0, 3).unwrap();
+        assert_eq!(path, dir.0.join("ckpt-00001234.safetensors"));
+        let back = Checkpoint::read(&path, Some(("CartPole-v1", "dail-gan"))).unwrap();
+        assert_bit_exact(&ck, &back);
+        let names: Vec<_> = back.tensors.iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(names[0], "policy.0.weight", "caller's order is kept");
+        assert_eq!(back.tensor("value.log_std").unwrap().data, vec![-0.5]);
+        assert!(back.tensor("nope").is_none());
+        // No tensors at all is fine too.
+        let bare = Checkpoint {
+            tensors: vec![],
+            meta: json!(null),
+            ..sample(7)
+        };
+        let p = bare.write(&dir.0, 0).unwrap();
+        assert_eq!(Checkpoint::read(&p, None).unwrap(), bare);
+    }
+
+    #[test]
+    fn meta_floats_round_trip_bit_exactly() {
+        // serde_json's default float parser is off by one ulp for ~8% of f64 values; resuming
+        // bit-exactly needs its `float_roundtrip` feature (enabled in the workspace).
+        let xs: [f64; 4] = [
+            1.8017933438838418,
+            3.8069366128071636,
+            1.0715660391465826e-75,
+            0.1,
+        ];
+        let ck = Checkpoint {
+            meta: json!({ "normalizer": { "mean": xs } }),
+            ..sample(3)
+        };
+        let path = Path::new("ckpt-00000003.safetensors");
+        let bytes = ck.encode(path, CHECKPOINT_FORMAT_VERSION).unwrap();
+        let back = Checkpoint::decode(&bytes, path, None).unwrap();
+        let got: Vec<u64> = back.meta["normalizer"]["mean"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap().to_bits())
+            .collect();
+        let want: Vec<u64> = xs.iter().map(|x| x.to_bits()).collect();
+        assert_eq!(got, want, "enable serde_json's float_roundtrip feature");
+    }
+
+    #[test]
+    fn checksum_is_the_documented_byte_sequence() {
+        let ck = Checkpoint {
+            tensors: vec![
+                Tensor::new("b", vec![2], vec![1.0, 2.0]),
+                Tensor::new("a", vec![], vec![3.0]),
+            ],
+            meta: json!({"k": 1}),
+            ..sample(5)
+        };
+        let bytes = ck
+            .encode(Path::new("x"), CHECKPOINT_FORMAT_VERSION)
+            .unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let md: BTreeMap<String, String> = header
+            .metadata()
+            .iter()
+            .flat_map(|m| m.iter())
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        let mut seq = Vec::new();
+        let put = |seq: &mut Vec<u8>, b: &[u8]| {
+            seq.extend((b.len() as u64).to_le_bytes());
+            seq.extend(b);
+        };
+        for (k, v) in md.iter().filter(|(k, _)| *k != "checksum") {
+            put(&mut seq, k.as_bytes());
+            put(&mut seq, v.as_bytes());
+        }
+        put(&mut seq, b"a");
+        put(&mut seq, b"F32");
+        seq.extend(0u64.to_le_bytes());
+        put(&mut seq, &3.0f32.to_le_bytes());
+        put(&mut seq, b"b");
+        put(&mut seq, b"F32");
+        seq.extend(1u64.to_le_bytes());
+        seq.extend(2u64.to_le_bytes());
+        put(
+            &mut seq,
+            &[1.0f32.to_le_bytes(), 2.0f32.to_le_bytes()].concat(),
+        );
+        let want = format!("crc32:{:08x}", crc32fast::hash(&seq));
+        assert_eq!(md["checksum"], want);
+        let keys: Vec<_> = md.keys().map(String::as_str).collect();
+        assert_eq!(
+            keys,
+            [
+                "algo",
+                "checksum",
+                "env_steps",
+                "format",
+                "format_version",
+                "meta",
+                "policy_version",
+                "task",
+                "tensor_order",
+                "update"
+            ]
+        );
+    }
+
+    #[test]
+    fn leftover_tmp_is_ignored_and_cleaned_up() {
+        let dir = TestDir::new("tmp");
+        sample(100).write(&dir.0, 3).unwrap();
+        // A crash mid-write of update 200 left its temporary file: a prefix of a real one.
+        let full = sample(200).encode(&dir.0, 1).unwrap();
+        let tmp = dir.0.join("ckpt-00000200.safetensors.4242.tmp");
+        fs::write(&tmp, &full[..full.len() / 2]).unwrap();
+        let other = dir.0.join("notes.txt");
+        fs::write(&other, "keep me").unwrap();
+        fs::create_dir(dir.0.join("ckpt-00000300.safetensors")).unwrap(); // not a file
+
+        assert_eq!(updates(&list(&dir.0).unwrap()), [100]);
+        let (ck, path, skipped) = newest_valid(&dir.0, None).unwrap().unwrap();
+        assert_eq!((ck.update, skipped.len()), (100, 0));
+        assert_eq!(path, dir.0.join("ckpt-00000100.safetensors"));
+
+        sample(110).write(&dir.0, 3).unwrap();
+        assert!(!tmp.exists(), "stale tmp file deleted by the next write");
+        assert!(other.exists());
+        assert_eq!(updates(&list(&dir.0).unwrap()), [110, 100]);
+        let leftovers: Vec<_> = fs::read_dir(&dir.0)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect();
+        assert!(leftovers.is_empty(), "{leftovers:?}");
+    }
+
+    #[test]
+    fn keep_k_deletes_the_oldest() {
+        let dir = TestDir::new("keep");
+        for u in [1, 2, 3, 4, 5] {
+            sample(u).write(&dir.0, 3).unwrap();
+        }
+        assert_eq!(updates(&list(&dir.0).unwrap()), [5, 4, 3]);
+        // Resumed from an older checkpoint: the file just written survives.
+        sample(2).write(&dir.0, 2).unwrap();
+        assert_eq!(updates(&list(&dir.0).unwrap()), [5, 2]);
+        sample(9).write(&dir.0, 1).unwrap();
+        assert_eq!(updates(&list(&dir.0).unwrap()), [9]);
+        // keep = 0 keeps everything; rewriting an update replaces it.
+        sample(10).write(&dir.0, 0).unwrap();
+        sample(10).write(&dir.0, 0).unwrap();
+        assert_eq!(updates(&list(&dir.0).unwrap()), [10, 9]);
+        // Large update numbers sort numerically, not by name.
+        sample(123_456_789).write(&dir.0, 0).unwrap();
+        assert_eq!(updates(&list(&dir.0).unwrap()), [123_456_789, 10, 9]);
+    }
+
+    #[test]
+    fn truncated_file_is_an_error_naming_it() {
+        let path = Path::new("/run/x/checkpoints/ckpt-00000007.safetensors");
+        let bytes = sample(7).encode(path, 1).unwrap();
+        for cut in 0..bytes.len() {
+            let e = Checkpoint::decode(&bytes[..cut], path, None).unwrap_err();
+            assert!(
+                matches!(e, CheckpointError::Truncated { .. }),
+                "cut {cut}: {e}"
+            );
+            assert_names(&e, path);
+        }
+        // Through real files: cut inside the length prefix, the header and the data.
+        let dir = TestDir::new("trunc");
+        let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        for cut in [0, 5, 8 + n / 2, 8 + n + 3, bytes.len() - 1] {
+            let p = dir.0.join(file_name(7));
+            fs::write(&p, &bytes[..cut]).unwrap();
+            let e = Checkpoint::read(&p, None).unwrap_err();
+            assert!(
+                matches!(e, CheckpointError::Truncated { .. }),
+                "cut {cut}: {e}"
+            );
+            assert_names(&e, &p);
+        }
+        // Extra bytes at the end are damage too.
+        let p = dir.0.join(file_name(8));
+        fs::write(&p, [&bytes[..], b"xx"].concat()).unwrap();
+        let e = Checkpoint::read(&p, None).unwrap_err();
+        assert!(matches!(e, CheckpointError::Corrupt { .. }), "{e}");
+    }
+
+    #[test]
+    fn every_single_bit_flip_is_detected() {
+        let path = Path::new("ckpt-00000007.safetensors");
+        let bytes = sample(7).encode(path, 1).unwrap();
+        let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let mut flipped = bytes.clone();
+        for i in 0..bytes.len() {
+            for bit in 0..8 {
+                flipped[i] ^= 1 << bit;
+                let r = Checkpoint::decode(&flipped, path, Some(("CartPole-v1", "dail-gan")));
+                flipped[i] ^= 1 << bit;
+                let e = r.expect_err(&format!("flip of byte {i} bit {bit} went unnoticed"));
+                assert_names(&e, path);
+                if i >= 8 + n {
+                    let msg = e.to_string();
+                    assert!(
+                        matches!(e, CheckpointError::Corrupt { .. })
+                            && msg.contains("checksum mismatch"),
+                        "data byte {i}: {msg}"
+                    );
+                }
+            }
+        }
+        // In metadata values (the meta blob, the task name): bits that keep the JSON valid.
+        for needle in ["markervalue", "CartPole"] {
+            let at = bytes
+                .windows(needle.len())
+                .position(|w| w == needle.as_bytes())
+                .unwrap();
+            for i in at..at + needle.len() {
+                for bit in 0..6 {
+                    flipped[i] ^= 1 << bit;
+                    let e = Checkpoint::decode(&flipped, path, None).unwrap_err();
+                    flipped[i] ^= 1 << bit;
+                    assert!(e.to_string().contains("checksum mismatch"), "{needle}: {e}");
+                }
+            }
+        }
+        // Through a real file.
+        let dir = TestDir::new("flip");
+        let p = sample(7).write(&dir.0, 0).unwrap();
+        let mut raw = fs::read(&p).unwrap();
+        let last = raw.len() - 1;
+        raw[last] ^= 0x10;
+        fs::write(&p, &raw).unwrap();
+        let e = Checkpoint::read(&p, None).unwrap_err();
+        assert!(matches!(e, CheckpointError::Corrupt { .. }), "{e}");
+        assert_names(&e, &p);
+        assert!(e.to_string().contains("bit-flipped or damaged"), "{e}");
+    }
+
+    #[test]
+    fn crafted_headers_give_errors_not_panics() {
+        let path = Path::new("ckpt-00000001.safetensors");
+        let file = |header: String| {
+            let mut h = header.into_bytes();
+            h.resize(h.len().next_multiple_of(8), b' ');
+            [&(h.len() as u64).to_le_bytes()[..], &h, &[0u8; 16]].concat()
+        };
+        // Eight contiguous U8 tensors of 2^61 - 1 bytes each end just below 2^64.
+        let size = (1u64 << 61) - 1;
+        let huge: Vec<String> = (0..8u64)
+            .map(|i| {
+                format!(
+                    "\"t{i}\":{{\"dtype\":\"U8\",\"shape\":[{size}],\"data_offsets\":[{},{}]}}",
+                    i * size,
+                    (i + 1) * size
+                )
+            })
+            .collect();
+        let cases = [
+            format!("{{{}}}", huge.join(",")),
+            format!(
+                "{{\"a\":{{\"dtype\":\"F32\",\"shape\":[{}],\"data_offsets\":[0,{}]}}}}",
+                u64::MAX,
+                u64::MAX
+            ),
+            "{\"a\":{\"dtype\":\"F32\",\"shape\":[4],\"data_offsets\":[0,16]}}".to_string(),
+            "{\"a\":{\"dtype\":\"F32\",\"shape\":[2],\"data_offsets\":[0,16]}}".to_string(),
+            "[1,2,3]".to_string(),
+            "{\"__metadata__\":{\"format\":\"dail-gan-checkpoint\"}}".to_string(),
+            format!("{}{}", "[".repeat(10_000), "]".repeat(10_000)),
+        ];
+        for header in cases {
+            let e = Checkpoint::decode(&file(header), path, None).unwrap_err();
+            assert_names(&e, path);
+        }
+    }
+
+    #[test]
+    fn newer_format_and_other_run_are_refused() {
+        let dir = TestDir::new("version");
+        let p = dir.0.join(file_name(7));
+        fs::write(
+            &p,
+            sample(7).encode(&p, CHECKPOINT_FORMAT_VERSION + 1).unwrap(),
+        )
+        .unwrap();
+        let e = Checkpoint::read(&p, None).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CheckpointError::NewerFormat {
+                    found: 2,
+                    supported: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert_names(&e, &p);
+        let e = newest_valid(&dir.0, None).unwrap_err();
+        assert!(matches!(e, CheckpointError::NewerFormat { .. }), "{e}");
+        fs::remove_file(&p).unwrap();
+
+        let p = sample(8).write(&dir.0, 0).unwrap();
+        assert!(Checkpoint::read(&p, None).is_ok());
+        assert!(Checkpoint::read(&p, Some(("CartPole-v1", "dail-gan"))).is_ok());
+        for (expect, word) in [
+            (("Hopper-v4", "dail-gan"), "task"),
+            (("CartPole-v1", "ppo"), "algorithm"),
+        ] {
+            let e = Checkpoint::read(&p, Some(expect)).unwrap_err();
+            assert!(matches!(e, CheckpointError::WrongRun { .. }), "{e}");
+            assert!(e.to_string().contains(word), "{e}");
+            assert_names(&e, &p);
+            let e = newest_valid(&dir.0, Some(expect)).unwrap_err();
+            assert!(matches!(e, CheckpointError::WrongRun { .. }), "{e}");
+        }
+
+        // A safetensors file that is no checkpoint, and a file that is no safetensors.
+        let foreign = dir.0.join("ckpt-00000001.safetensors");
+        let t = F32View {
+            shape: &[1],
+            bytes: 1.0f32.to_le_bytes().to_vec(),
+        };
+        fs::write(&foreign, safetensors::serialize([("w", t)], None).unwrap()).unwrap();
+        let e = Checkpoint::read(&foreign, None).unwrap_err();
+        assert!(e.to_string().contains("not a DAIL-GAN checkpoint"), "{e}");
+        fs::write(&foreign, b"hello, this is not a checkpoint at all").unwrap();
+        let e = Checkpoint::read(&foreign, None).unwrap_err();
+        assert!(!matches!(e, CheckpointError::Io { .. }), "{e}");
+        assert_names(&e, &foreign);
+    }
+
+    #[test]
+    fn newest_valid_skips_damaged_newer_files() {
+        let dir = TestDir::new("newest");
+        assert!(newest_valid(&dir.0, None).unwrap().is_none());
+        assert!(newest_valid(&dir.0.join("absent"), None).unwrap().is_none());
+        for u in [10, 20, 30] {
+            sample(u).write(&dir.0, 0).unwrap();
+        }
+        let p30 = dir.0.join(file_name(30));
+        let mut raw = fs::read(&p30).unwrap();
+        let mid = raw.len() - 10;
+        raw[mid] ^= 0x01;
+        fs::write(&p30, &raw).unwrap();
+        let p20 = dir.0.join(file_name(20));
+        let raw = fs::read(&p20).unwrap();
+        fs::write(&p20, &raw[..raw.len() - 100]).unwrap();
+
+        let (ck, path, skipped) = newest_valid(&dir.0, Some(("CartPole-v1", "dail-gan")))
+            .unwrap()
+            .unwrap();
+        assert_eq!((ck.update, path), (10, dir.0.join(file_name(10))));
+        assert_eq!(skipped.len(), 2);
+        assert!(matches!(skipped[0], CheckpointError::Corrupt { .. }));
+        assert_names(&skipped[0], &p30);
+        assert!(matches!(skipped[1], CheckpointError::Truncated { .. }));
+        assert_names(&skipped[1], &p20);
+
+        fs::write(dir.0.join(file_name(10)), b"").unwrap();
+        let e = newest_valid(&dir.0, None).unwrap_err();
+        assert!(
+            matches!(e, CheckpointError::NoneValid { count: 3, .. }),
+            "{e}"
+        );
+        assert!(!e.to_string().contains('\n'));
+    }
+
+    #[test]
+    fn bad_input_to_write_and_missing_file() {
+        let dir = TestDir::new("invalid");
+        let mut ck = sample(1);
+        ck.tensors
+            .push(Tensor::new("bad", vec![2, 2], vec![1.0; 3]));
+        let e = ck.write(&dir.0, 0).unwrap_err();
+        assert!(matches!(e, CheckpointError::Invalid { .. }), "{e}");
+        assert!(e.to_string().contains("\"bad\""), "{e}");
+        let mut ck = sample(1);
+        ck.tensors.push(ck.tensors[0].clone());
+        assert!(matches!(
+            ck.write(&dir.0, 0),
+            Err(CheckpointError::Invalid { .. })
+        ));
+        let mut ck = sample(1);
+        ck.tensors
+            .push(Tensor::new("__metadata__", vec![], vec![0.0]));
+        assert!(matches!(
+            ck.write(&dir.0, 0),
+            Err(CheckpointError::Invalid { .. })
+        ));
+        assert!(list(&dir.0).unwrap().is_empty());
+
+        let p = dir.0.join(file_name(3));
+        let e = Checkpoint::read(&p, None).unwrap_err();
+        assert!(matches!(e, CheckpointError::Missing { .. }), "{e}");
+        assert_names(&e, &p);
     }
 }

@@ -1,5 +1,6 @@
 //! Shared pieces of DAIL-GAN: configuration, wire messages, transport and networks.
 //!
+//! - [`checkpoint`]: learner checkpoints (safetensors + JSON metadata, one checksum, atomic);
 //! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
@@ -7,6 +8,7 @@
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
+pub mod checkpoint;
 pub mod config;
 pub mod dail_gan_config;
 pub mod demos;

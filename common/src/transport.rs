@@ -301,10 +301,16 @@ impl<S: Service> LearnerPorts<S> {
         &self.services
     }
 
+    /// Connects the weights publisher to subscribers that attached since the last call, which
+    /// delivers them the history sample (the current weights).
+    pub fn refresh_connections(&self) {
+        let _ = self.weights.update_connections();
+    }
+
     /// Blocks until an actor signals (fragment or heartbeat) or `timeout` passes. Also refreshes
     /// the weights publisher's connections so late subscribers receive the history sample.
     pub fn wait(&self, timeout: Duration) -> Result<(), CommonError> {
-        let _ = self.weights.update_connections();
+        self.refresh_connections();
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(_) => Ok(()),
             // EINTR: a signal arrived; the caller checks termination.

@@ -89,6 +89,9 @@ pub struct TrainArgs {
     /// Upper bound on trained env steps (overrides `run.total_env_steps`).
     #[arg(long)]
     pub total_steps: Option<u64>,
+    /// Run learner and actors in this one process on a fixed schedule (deterministic).
+    #[arg(long)]
+    pub serial: bool,
 }
 
 /// Arguments of `dail eval`.

@@ -5,6 +5,7 @@ mod bench;
 mod cli;
 mod report;
 mod roles;
+mod serial;
 mod supervisor;
 
 use std::process::ExitCode;

@@ -157,6 +157,7 @@ pub fn report(a: ReportArgs) -> Result<()> {
                         config: Some(cfg_path),
                         out: Some(dir.clone()),
                         total_steps: None,
+                        serial: false,
                     })
                     .with_context(|| format!("{task} {} seed {seed}", m.label))?;
                 }

@@ -151,6 +151,7 @@ pub fn demos(a: DemosArgs) -> Result<()> {
                 config: None,
                 out: Some(out.clone()),
                 total_steps: None,
+                serial: false,
             })?;
             out
         }

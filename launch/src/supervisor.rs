@@ -238,6 +238,19 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let dir = a.out.clone().unwrap_or_else(|| default_out(&cfg));
     let run_id = new_run_id(&cfg);
     prepare_run_dir(&dir, &cfg, &run_id)?;
+    if a.serial {
+        eprintln!(
+            "dail: training {} with {} on {} in-process actor(s), seed {} (serial) -> {}",
+            cfg.task,
+            cfg.algo,
+            cfg.actors,
+            cfg.seed,
+            dir.display()
+        );
+        let summary = crate::serial::run(cfg, &dir, &run_id)?;
+        print_summary(&summary)?;
+        return Ok(());
+    }
     let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
     eprintln!(
@@ -329,7 +342,11 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let _ = std::fs::remove_file(dir.join(READY_FILE));
     outcome?;
     let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
-    println!("{}", serde_json::to_string(&summary)?);
+    print_summary(&summary)
+}
+
+fn print_summary(summary: &Summary) -> Result<()> {
+    println!("{}", serde_json::to_string(summary)?);
     eprintln!(
         "dail: {} {} seed {}: eval {:.2} ± {:.2} over {} episodes after {} env steps in {:.1} s",
         summary.task,

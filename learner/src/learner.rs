@@ -210,6 +210,7 @@ impl<S: Service> Learner<S> {
     /// Receives what arrived, and updates when the batch is complete.
     pub fn poll(&mut self) -> Result<LearnerPoll, LearnerError> {
         let now = Instant::now();
+        self.ports.refresh_connections();
         // Heartbeats: liveness.
         let tag = self.run_tag;
         let mut leaving = vec![];

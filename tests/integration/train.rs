@@ -234,3 +234,35 @@ fn baselines_and_controls_run() {
         }
     }
 }
+
+/// `--serial` runs learner and actors in one process on a fixed schedule: two runs with the
+/// same seed end with bit-identical parameters.
+#[test]
+fn serial_mode_is_deterministic() {
+    let dir = scratch("serial");
+    let mut policies = vec![];
+    for i in 0..2 {
+        let run = dir.join(format!("run{i}"));
+        let out = run_dail(
+            &[
+                "train",
+                "--task",
+                "cartpole",
+                "--actors",
+                "2",
+                "--serial",
+                "--total-steps",
+                "4096",
+                "--out",
+                run.to_str().unwrap(),
+            ],
+            Duration::from_secs(300),
+        );
+        assert!(out.status.success(), "{}", show(&out));
+        policies.push(std::fs::read(run.join("final_policy.json")).unwrap());
+    }
+    assert_eq!(
+        policies[0], policies[1],
+        "same seed, same schedule, different parameters"
+    );
+}
