@@ -69,6 +69,10 @@ pub struct RunConfig {
     pub target_return: Option<f64>,
     /// Episodes of the final deterministic evaluation written to `summary.json`.
     pub final_eval_episodes: usize,
+    /// Write a checkpoint every this many policy updates (0: only at the end).
+    pub checkpoint_every_updates: u64,
+    /// Checkpoints kept in `<run>/checkpoints` (0: all).
+    pub keep_checkpoints: usize,
 }
 
 /// Rollout workers (actor processes).
@@ -235,6 +239,8 @@ impl Default for RunConfig {
             eval_episodes: 20,
             target_return: None,
             final_eval_episodes: 100,
+            checkpoint_every_updates: 10,
+            keep_checkpoints: 3,
         }
     }
 }

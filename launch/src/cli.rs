@@ -22,6 +22,9 @@ pub enum Command {
         after_help = "Examples:\n  dail train --task cartpole --algo trpo --actors 2 --seed 0 --out runs/cp0\n  dail train --config configs/cartpole.toml --out runs/cp1"
     )]
     Train(TrainArgs),
+    /// Continue a run from its newest valid checkpoint, with the same or another actor count.
+    #[command(after_help = "Example:\n  dail resume --run runs/cp0 --actors 4")]
+    Resume(ResumeArgs),
     /// Re-evaluate a saved run with deterministic actions.
     #[command(after_help = "Example:\n  dail eval --run runs/cp0 --episodes 100 --json")]
     Eval(EvalArgs),
@@ -122,12 +125,29 @@ pub struct ReplayArgs {
     pub actions: PathBuf,
 }
 
+/// Arguments of `dail resume`.
+#[derive(Debug, Args)]
+pub struct ResumeArgs {
+    /// Run directory written by `dail train`.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Actor processes from now on (default: as before).
+    #[arg(long)]
+    pub actors: Option<usize>,
+    /// New upper bound on trained env steps (to train longer than first planned).
+    #[arg(long)]
+    pub total_steps: Option<u64>,
+}
+
 /// Arguments of the internal learner role.
 #[derive(Debug, Args)]
 pub struct RoleArgs {
     /// Run directory.
     #[arg(long)]
     pub run: PathBuf,
+    /// Continue from the newest valid checkpoint.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// Arguments of the internal actor role.

@@ -38,6 +38,7 @@ fn main() -> ExitCode {
     init_logging();
     let result = match cli.command {
         Command::Train(a) => supervisor::train(a),
+        Command::Resume(a) => supervisor::resume(a),
         Command::Eval(a) => roles::eval(a),
         Command::Demos(a) => roles::demos(a),
         Command::Report(a) => report::report(a),

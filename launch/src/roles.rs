@@ -48,7 +48,10 @@ fn pin() {
 pub fn learner(a: RoleArgs) -> Result<()> {
     pin();
     let (cfg, run_id) = load_run(&a.run)?;
-    let learner = Learner::<Ipc>::new(cfg, &a.run, &run_id)?;
+    let mut learner = Learner::<Ipc>::new(cfg, &a.run, &run_id)?;
+    if a.resume {
+        learner.resume_from_newest()?;
+    }
     let ready = a.run.join(crate::supervisor::READY_FILE);
     std::fs::write(&ready, b"").with_context(|| ready.display().to_string())?;
     learner.run()?;

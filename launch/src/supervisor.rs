@@ -15,7 +15,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use dail_common::config::Config;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
-use crate::cli::TrainArgs;
+use crate::cli::{ResumeArgs, TrainArgs};
 use crate::roles::RUN_ID_FILE;
 
 /// Marker the learner writes once its services exist and version 0 is published.
@@ -251,14 +251,61 @@ pub fn train(a: TrainArgs) -> Result<()> {
         print_summary(&summary)?;
         return Ok(());
     }
-    let interrupted = interrupt_flag()?;
-    let dir_s = dir.display().to_string();
     eprintln!(
         "dail: training {} with {} on {} actor(s), seed {} -> {}",
-        cfg.task, cfg.algo, cfg.actors, cfg.seed, dir_s
+        cfg.task,
+        cfg.algo,
+        cfg.actors,
+        cfg.seed,
+        dir.display()
     );
+    supervise(&cfg, &dir, false)
+}
 
-    let mut learner = ChildProc::spawn("learner", &["learner", "--run", &dir_s])?;
+/// `dail resume --run DIR [--actors M]`: continues from the newest valid checkpoint, with the
+/// same or another actor count, under a fresh run id (so nothing of the old processes can
+/// reach the new ones).
+pub fn resume(a: ResumeArgs) -> Result<()> {
+    let (mut cfg, _) = crate::roles::load_run(&a.run)?;
+    if let Some(n) = a.actors {
+        cfg.actors = n;
+    }
+    if let Some(n) = a.total_steps {
+        cfg.run.total_env_steps = n;
+    }
+    cfg.validate()?;
+    let newest = dail_common::checkpoint::list(&a.run.join(dail_learner::learner::CHECKPOINT_DIR))?;
+    if newest.is_empty() {
+        bail!("{} has no checkpoint to resume from", a.run.display());
+    }
+    let run_id = new_run_id(&cfg);
+    std::fs::write(a.run.join(CONFIG_FILE), cfg.to_toml())
+        .with_context(|| format!("writing {}", a.run.join(CONFIG_FILE).display()))?;
+    std::fs::write(a.run.join(RUN_ID_FILE), format!("{run_id}\n"))
+        .with_context(|| format!("writing {}", a.run.join(RUN_ID_FILE).display()))?;
+    let _ = std::fs::remove_file(a.run.join(SUMMARY_FILE));
+    eprintln!(
+        "dail: resuming {} {} seed {} on {} actor(s) in {}",
+        cfg.task,
+        cfg.algo,
+        cfg.seed,
+        cfg.actors,
+        a.run.display()
+    );
+    supervise(&cfg, &a.run, true)
+}
+
+/// Starts the learner (resuming if asked) and the actors of a prepared run directory and
+/// supervises them to the end.
+fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
+    let interrupted = interrupt_flag()?;
+    let dir_s = dir.display().to_string();
+    let mut learner_args = vec!["learner", "--run", dir_s.as_str()];
+    if resume {
+        learner_args.push("--resume");
+    }
+    let _ = std::fs::remove_file(dir.join(READY_FILE));
+    let mut learner = ChildProc::spawn("learner", &learner_args)?;
     let t0 = Instant::now();
     while !dir.join(READY_FILE).exists() {
         if let Some(status) = learner.try_wait()? {

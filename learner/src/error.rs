@@ -20,6 +20,9 @@ pub enum LearnerError {
     /// Demonstrations are missing or invalid.
     #[error("{0}")]
     Demos(String),
+    /// A checkpoint could not be written, read or restored.
+    #[error("{0}")]
+    Checkpoint(String),
     /// Actors did not join in time.
     #[error("only {joined} of {expected} actors joined within {secs} s (did an actor process fail to start?)")]
     ActorsMissing {

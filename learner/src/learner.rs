@@ -6,6 +6,9 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// Checkpoints live in `<run dir>/checkpoints`.
+pub const CHECKPOINT_DIR: &str = "checkpoints";
 use std::time::{Duration, Instant};
 
 use dail_actor::env::{env_spec, EnvSpec};
@@ -27,6 +30,7 @@ use crate::error::LearnerError;
 use crate::rollout::Batch;
 use crate::run_files::{write_json, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE};
 use crate::trpo::Trpo;
+use dail_common::checkpoint::{newest_valid, Checkpoint, Tensor};
 
 /// How long the learner waits for the configured actors to join.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
@@ -88,6 +92,7 @@ pub struct Learner<S: Service> {
     reached: Option<(u64, f64)>,
     last_update_at: Instant,
     steps_at_last_update: u64,
+    wall_offset: f64,
 }
 
 impl<S: Service> Learner<S> {
@@ -160,6 +165,7 @@ impl<S: Service> Learner<S> {
             reached: None,
             last_update_at: Instant::now(),
             steps_at_last_update: 0,
+            wall_offset: 0.0,
             cfg,
         };
         l.publish(false)?;
@@ -366,6 +372,9 @@ impl<S: Service> Learner<S> {
     fn update(&mut self) -> Result<(), LearnerError> {
         let t0 = Instant::now();
         let n = self.batch.len();
+        // The update's random stream is a function of (seed, update index), so a resumed run
+        // draws what the uninterrupted one would have.
+        self.rng = stream(self.cfg.seed, u64::MAX - 1, 1, self.counters.updates + 1);
         let (rewards, algo_metrics) = self.algo.rewards(&self.batch, &mut self.rng);
         let stats = self
             .trpo
@@ -411,14 +420,14 @@ impl<S: Service> Learner<S> {
                 if confirmed && self.reached.is_none() {
                     self.reached = Some((
                         self.counters.env_steps_trained,
-                        self.start.elapsed().as_secs_f64(),
+                        self.start.elapsed().as_secs_f64() + self.wall_offset,
                     ));
                 }
             }
             self.last_eval = Some(r.mean);
             eval = Some(r);
         }
-        let wall = self.start.elapsed().as_secs_f64();
+        let wall = self.start.elapsed().as_secs_f64() + self.wall_offset;
         let dt = self.last_update_at.elapsed().as_secs_f64().max(1e-9);
         let sps = (self.counters.env_steps - self.steps_at_last_update) as f64 / dt;
         self.last_update_at = Instant::now();
@@ -473,6 +482,184 @@ impl<S: Service> Learner<S> {
         for a in self.actors.values_mut() {
             a.done_version = None;
         }
+        let every = self.cfg.run.checkpoint_every_updates;
+        if every > 0 && self.counters.updates % every == 0 {
+            self.write_checkpoint()?;
+        }
+        Ok(())
+    }
+
+    /// Everything needed to continue this run: networks, optimiser states, normaliser,
+    /// counters and algorithm state (random streams are functions of the counters).
+    pub fn checkpoint(&self) -> Checkpoint {
+        let mut tensors = vec![
+            flat("policy", self.trpo.policy.params()),
+            flat("value", self.trpo.value.params()),
+            flat("value_adam_m", self.trpo.value_opt.m.clone()),
+            flat("value_adam_v", self.trpo.value_opt.v.clone()),
+        ];
+        let mut algo_meta = serde_json::Value::Null;
+        if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &self.algo {
+            let st = gan.state();
+            for (name, p, adam) in [
+                ("feature", &st.feature, &st.adam_feature),
+                ("generator", &st.generator, &st.adam_generator),
+                ("discriminator", &st.discriminator, &st.adam_discriminator),
+            ] {
+                tensors.push(flat(&format!("gan/{name}"), p.clone()));
+                tensors.push(flat(&format!("gan/{name}_adam_m"), adam.m.clone()));
+                tensors.push(flat(&format!("gan/{name}_adam_v"), adam.v.clone()));
+            }
+            algo_meta = json!({
+                "adam_t": [st.adam_feature.t, st.adam_generator.t, st.adam_discriminator.t],
+                "obs_stats": st.obs_stats,
+            });
+        }
+        let c = self.counters;
+        Checkpoint {
+            task: self.cfg.task.clone(),
+            algo: self.cfg.algo.clone(),
+            update: c.updates,
+            policy_version: self.version,
+            env_steps: c.env_steps,
+            tensors,
+            meta: json!({
+                "config": self.cfg.to_toml(),
+                "counters": {
+                    "env_steps": c.env_steps, "env_steps_trained": c.env_steps_trained,
+                    "updates": c.updates, "stale_fragments": c.stale_fragments,
+                    "rejected_fragments": c.rejected_fragments, "lost_fragments": c.lost_fragments,
+                    "surplus_fragments": c.surplus_fragments,
+                },
+                "value_adam_t": self.trpo.value_opt.t,
+                "normalizer": self.rms,
+                "next_eval_at": self.next_eval_at,
+                "reached": self.reached,
+                "wall_seconds": self.start.elapsed().as_secs_f64() + self.wall_offset,
+                "algo_state": algo_meta,
+            }),
+        }
+    }
+
+    /// Writes a checkpoint now (atomically; keeps the newest `run.keep_checkpoints`).
+    pub fn write_checkpoint(&self) -> Result<PathBuf, LearnerError> {
+        let dir = self.run_dir.join(CHECKPOINT_DIR);
+        let path = self
+            .checkpoint()
+            .write(&dir, self.cfg.run.keep_checkpoints)
+            .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
+        tracing::debug!(path = %path.display(), "checkpoint written");
+        Ok(path)
+    }
+
+    /// Continues from the newest valid checkpoint of the run directory (skipping damaged newer
+    /// files, each reported). Returns the update it resumed at.
+    pub fn resume_from_newest(&mut self) -> Result<u64, LearnerError> {
+        let dir = self.run_dir.join(CHECKPOINT_DIR);
+        let found = newest_valid(&dir, Some((self.cfg.task.as_str(), self.cfg.algo.as_str())))
+            .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
+        let Some((ckpt, path, skipped)) = found else {
+            return Err(LearnerError::Checkpoint(format!(
+                "no checkpoint in {} to resume from",
+                dir.display()
+            )));
+        };
+        for e in skipped {
+            tracing::warn!("skipped a damaged checkpoint: {e}");
+        }
+        self.restore(&ckpt)
+            .map_err(|e| LearnerError::Checkpoint(format!("checkpoint {}: {e}", path.display())))?;
+        tracing::info!(
+            update = ckpt.update,
+            policy_version = ckpt.policy_version,
+            "resumed from {}",
+            path.display()
+        );
+        // Actors of this incarnation start at the restored version.
+        self.publish(false)?;
+        Ok(ckpt.update)
+    }
+
+    fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
+        let t = |name: &str| -> Result<&[f32], String> {
+            c.tensor(name)
+                .map(|t| t.data.as_slice())
+                .ok_or_else(|| format!("tensor `{name}` missing"))
+        };
+        let m = &c.meta;
+        let get_u64 = |v: &serde_json::Value, k: &str| -> Result<u64, String> {
+            v[k].as_u64().ok_or_else(|| format!("meta `{k}` missing"))
+        };
+        let mut policy = self.trpo.policy.clone();
+        policy
+            .set_params(t("policy")?)
+            .map_err(|e| format!("policy: {e}"))?;
+        let mut value = self.trpo.value.clone();
+        value
+            .set_params(t("value")?)
+            .map_err(|e| format!("value: {e}"))?;
+        let (vm, vv) = (t("value_adam_m")?, t("value_adam_v")?);
+        if vm.len() != value.num_params() || vv.len() != value.num_params() {
+            return Err("value Adam state has the wrong length".into());
+        }
+        let rms: RunningMeanStd = serde_json::from_value(m["normalizer"].clone())
+            .map_err(|e| format!("normalizer: {e}"))?;
+        if rms.mean.len() != self.spec.obs_dim {
+            return Err("normalizer has the wrong dimension".into());
+        }
+        if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &mut self.algo {
+            let a = &m["algo_state"];
+            let ts: Vec<u64> = serde_json::from_value(a["adam_t"].clone())
+                .map_err(|e| format!("algo_state.adam_t: {e}"))?;
+            let mut st = gan.state();
+            let obs_stats = serde_json::from_value(a["obs_stats"].clone())
+                .map_err(|e| format!("algo_state.obs_stats: {e}"))?;
+            st.obs_stats = obs_stats;
+            for (i, (name, p, adam)) in [
+                ("feature", &mut st.feature, &mut st.adam_feature),
+                ("generator", &mut st.generator, &mut st.adam_generator),
+                (
+                    "discriminator",
+                    &mut st.discriminator,
+                    &mut st.adam_discriminator,
+                ),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                *p = t(&format!("gan/{name}"))?.to_vec();
+                adam.m = t(&format!("gan/{name}_adam_m"))?.to_vec();
+                adam.v = t(&format!("gan/{name}_adam_v"))?.to_vec();
+                adam.t = *ts.get(i).ok_or("algo_state.adam_t too short")?;
+            }
+            gan.load_state(st)?;
+        }
+        let cm = &m["counters"];
+        self.counters = Counters {
+            env_steps: get_u64(cm, "env_steps")?,
+            env_steps_trained: get_u64(cm, "env_steps_trained")?,
+            updates: get_u64(cm, "updates")?,
+            stale_fragments: get_u64(cm, "stale_fragments")?,
+            rejected_fragments: get_u64(cm, "rejected_fragments")?,
+            lost_fragments: get_u64(cm, "lost_fragments")?,
+            surplus_fragments: get_u64(cm, "surplus_fragments")?,
+        };
+        self.trpo.policy = policy;
+        self.trpo.value = value;
+        self.trpo.value_opt.m = vm.to_vec();
+        self.trpo.value_opt.v = vv.to_vec();
+        self.trpo.value_opt.t = get_u64(m, "value_adam_t")?;
+        self.rms = rms;
+        self.norm = self
+            .rms
+            .snapshot(self.cfg.policy.obs_clip, self.cfg.policy.normalize_obs);
+        self.version = c.policy_version;
+        self.next_eval_at = get_u64(m, "next_eval_at")?;
+        self.reached =
+            serde_json::from_value(m["reached"].clone()).map_err(|e| format!("reached: {e}"))?;
+        self.wall_offset = m["wall_seconds"].as_f64().unwrap_or(0.0);
+        self.batch.clear();
+        self.steps_at_last_update = self.counters.env_steps;
         Ok(())
     }
 
@@ -509,8 +696,11 @@ impl<S: Service> Learner<S> {
 
     /// Tells actors to stop, runs the final evaluation, writes the final policy and summary.
     pub fn finish(mut self) -> Result<Summary, LearnerError> {
-        let wall_seconds = self.start.elapsed().as_secs_f64();
+        let wall_seconds = self.start.elapsed().as_secs_f64() + self.wall_offset;
         self.publish(true)?;
+        if !self.algo.is_offline() {
+            self.write_checkpoint()?;
+        }
         let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
         write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
         let eval = self.evaluate(
@@ -545,6 +735,10 @@ impl<S: Service> Learner<S> {
         );
         Ok(summary)
     }
+}
+
+fn flat(name: &str, data: Vec<f32>) -> Tensor {
+    Tensor::new(name, vec![data.len()], data)
 }
 
 /// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.

@@ -266,3 +266,88 @@ fn serial_mode_is_deterministic() {
         "same seed, same schedule, different parameters"
     );
 }
+
+/// A run stopped after 4 updates resumes from its checkpoint with another actor count and
+/// trains on: counters continue, the policy version goes on from the checkpoint's, and
+/// metrics are appended, not restarted.
+#[test]
+fn resume_with_a_different_actor_count() {
+    let dir = scratch("resume");
+    let run = dir.join("run");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\ntarget_return = 1000.0\ncheckpoint_every_updates = 2\n",
+    )
+    .unwrap();
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let first = read_json(&run.join("summary.json"));
+    assert_eq!(first["updates"], 4);
+    let ckpts: Vec<_> = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .collect();
+    assert!(!ckpts.is_empty(), "no checkpoint written");
+
+    let out = run_dail(
+        &[
+            "resume",
+            "--run",
+            run.to_str().unwrap(),
+            "--actors",
+            "4",
+            "--total-steps",
+            "8192",
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("resumed from"), "{stderr}");
+    let second = read_json(&run.join("summary.json"));
+    assert_eq!(second["actors"], 4);
+    assert_eq!(
+        second["updates"], 8,
+        "4 more updates after the 4 restored: {second}"
+    );
+    assert_eq!(second["env_steps_trained"], 8192);
+    assert_eq!(second["stale_fragments"], 0);
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let updates: Vec<u64> = metrics
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["update"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(
+        updates,
+        (1..=8).collect::<Vec<_>>(),
+        "metrics continue where they stopped"
+    );
+}
+
+/// Resuming a run with no checkpoint, or a missing run, is a one-line error.
+#[test]
+fn resume_without_checkpoint_is_refused() {
+    let out = run_dail(
+        &["resume", "--run", "/nonexistent/run"],
+        Duration::from_secs(60),
+    );
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("/nonexistent/run") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+}
