@@ -483,7 +483,7 @@ impl<S: Service> Learner<S> {
             a.done_version = None;
         }
         let every = self.cfg.run.checkpoint_every_updates;
-        if every > 0 && self.counters.updates % every == 0 {
+        if every > 0 && self.counters.updates.is_multiple_of(every) {
             self.write_checkpoint()?;
         }
         Ok(())
