@@ -62,6 +62,7 @@ pub struct ActorWorker<S: Service> {
     norm: ObsNormalizer,
     obs_clip: f32,
     version: Option<u64>,
+    epoch: u32,
     quota_left: usize,
     fragment_steps: usize,
     wait_for_weights: bool,
@@ -114,6 +115,7 @@ impl<S: Service> ActorWorker<S> {
             norm: ObsNormalizer::identity(spec.obs_dim),
             obs_clip: cfg.policy.obs_clip,
             version: None,
+            epoch: 0,
             quota_left: 0,
             fragment_steps: cfg.actor.fragment_steps,
             wait_for_weights: cfg.actor.wait_for_weights,
@@ -193,7 +195,7 @@ impl<S: Service> ActorWorker<S> {
     fn take_weights(&mut self) -> Result<bool, ActorError> {
         let mut outcome: Result<Option<bool>, ActorError> = Ok(None);
         let id = self.id;
-        let (tag, current) = (self.run_tag, self.version);
+        let (tag, current, epoch) = (self.run_tag, self.version, self.epoch);
         let policy = &mut self.policy;
         let norm = &mut self.norm;
         let clip = self.obs_clip;
@@ -209,7 +211,8 @@ impl<S: Service> ActorWorker<S> {
                 outcome = Ok(Some(true));
                 return;
             }
-            if current.is_some_and(|v| h.policy_version <= v) {
+            // A new learner incarnation (restart) is always followed, even to a lower version.
+            if h.learner_epoch == epoch && current.is_some_and(|v| h.policy_version <= v) {
                 return;
             }
             let n = h.n_params as usize;
@@ -231,11 +234,12 @@ impl<S: Service> ActorWorker<S> {
                 return;
             }
             *norm = ObsNormalizer::read_from(&payload[n..], obs_dim, clip);
-            quota = Some((h.policy_version, h.steps_per_env as usize));
+            quota = Some((h.policy_version, h.learner_epoch, h.steps_per_env as usize));
             outcome = Ok(Some(false));
         })?;
-        if let Some((v, q)) = quota {
+        if let Some((v, e, q)) = quota {
             self.version = Some(v);
+            self.epoch = e;
             self.quota_left = q;
             self.state = ActorState::Collecting;
         }
@@ -252,7 +256,7 @@ impl<S: Service> ActorWorker<S> {
         let ad = l.act_dim;
         let version = self.version.expect("quota implies weights");
         let last = n == self.quota_left;
-        let (id, tag, seq) = (self.id as u32, self.run_tag, self.seq);
+        let (id, tag, seq, epoch) = (self.id as u32, self.run_tag, self.seq, self.epoch);
         let Self {
             ports,
             envs,
@@ -318,6 +322,7 @@ impl<S: Service> ActorWorker<S> {
             h.obs_dim = od as u32;
             h.act_dim = ad as u32;
             h.last_of_version = u32::from(last);
+            h.learner_epoch = epoch;
             h.actor_env_steps = stats.env_steps;
             Ok::<(), ActorError>(())
         })?;

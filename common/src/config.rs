@@ -51,6 +51,8 @@ pub struct Config {
     pub gail: DailGanConfig,
     /// Shared-memory transport.
     pub transport: TransportConfig,
+    /// What `dail train` does when a child process dies.
+    pub supervision: SupervisionConfig,
 }
 
 /// Training length, evaluation and stopping rule.
@@ -198,6 +200,30 @@ pub fn default_demo_path(env_id: &str) -> String {
     format!("demos/{short}.npz")
 }
 
+/// Restart policy of `dail train` (a learner that fails during start-up is never restarted:
+/// it would fail again).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionConfig {
+    /// Restarts of a learner that died after start-up (from the newest valid checkpoint); 0:
+    /// fail at once.
+    pub learner_restarts: u32,
+    /// Respawns per actor of an actor that died; 0: fail at once.
+    pub actor_restarts: u32,
+    /// First restart delay (ms); doubles with each restart, at most 8 s.
+    pub backoff_ms: u64,
+}
+
+impl Default for SupervisionConfig {
+    fn default() -> Self {
+        Self {
+            learner_restarts: 5,
+            actor_restarts: 10,
+            backoff_ms: 250,
+        }
+    }
+}
+
 /// Shared-memory transport (iceoryx2) settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -227,6 +253,7 @@ impl Default for Config {
             dail_gan: DailGanConfig::default(),
             gail: DailGanConfig::gail(),
             transport: TransportConfig::default(),
+            supervision: SupervisionConfig::default(),
         }
     }
 }

@@ -11,7 +11,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every message layout below. Bump on any change.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// Header of a rollout fragment; the payload is `n_envs * n_steps` rows of [`RowLayout::stride`]
 /// floats, env-major (row `k * n_steps + t` is step `t` of env copy `k`).
@@ -39,8 +39,8 @@ pub struct FragmentHeader {
     pub act_dim: u32,
     /// 1 when this is the actor's last fragment for `policy_version` (its quota is complete).
     pub last_of_version: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// [`WeightsHeader::learner_epoch`] of the weights that produced this fragment.
+    pub learner_epoch: u32,
     /// Environment steps this actor has taken in total, this fragment included.
     pub actor_env_steps: u64,
 }
@@ -67,6 +67,11 @@ pub struct WeightsHeader {
     pub steps_per_env: u32,
     /// Number of actors the quota was computed for.
     pub live_actors: u32,
+    /// Random id of the learner process that published these weights. A restarted learner
+    /// has a new one, so its version numbers never get confused with the dead one's.
+    pub learner_epoch: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
 }
 
 /// Actor liveness and progress, sent every `transport.heartbeat_ms`.

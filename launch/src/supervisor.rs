@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use dail_common::config::Config;
+use dail_learner::learner::CHECKPOINT_DIR;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
 use crate::cli::{ResumeArgs, TrainArgs};
@@ -274,7 +275,7 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
         cfg.run.total_env_steps = n;
     }
     cfg.validate()?;
-    let newest = dail_common::checkpoint::list(&a.run.join(dail_learner::learner::CHECKPOINT_DIR))?;
+    let newest = dail_common::checkpoint::list(&a.run.join(CHECKPOINT_DIR))?;
     if newest.is_empty() {
         bail!("{} has no checkpoint to resume from", a.run.display());
     }
@@ -300,12 +301,125 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
 fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
     let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
-    let mut learner_args = vec!["learner", "--run", dir_s.as_str()];
+    let mut learner = start_learner(dir, resume, &interrupted)?;
+    let spawn_actor = |i: usize| {
+        let id = i.to_string();
+        ChildProc::spawn(
+            &format!("actor {i}"),
+            &["actor", "--run", &dir_s, "--id", &id],
+        )
+    };
+    let mut actors = (0..cfg.actors)
+        .map(spawn_actor)
+        .collect::<Result<Vec<_>>>()?;
+    let sup = &cfg.supervision;
+    let mut learner_restarts = 0u32;
+    let mut actor_restarts = vec![0u32; cfg.actors];
+
+    // Supervise until the learner ends or something fails beyond repair.
+    let outcome: Result<()> = loop {
+        if interrupted.load(Ordering::SeqCst) {
+            // The terminal's SIGINT reached every child too; make sure the learner finishes.
+            learner.signal(libc::SIGINT);
+            let status = learner.wait_for_exit(EXIT_GRACE);
+            stop_all(&mut actors);
+            break Err(anyhow!(
+                "interrupted (learner {status}); partial results in {dir_s}"
+            ));
+        }
+        if let Some(status) = learner.try_wait()? {
+            learner.join();
+            if status.success() {
+                for a in &mut actors {
+                    let s = a.wait_for_exit(EXIT_GRACE);
+                    if !s.success() {
+                        tracing::warn!("{} exited ({s}): {}", a.name, a.error_line());
+                    }
+                }
+                break Ok(());
+            }
+            if learner_restarts >= sup.learner_restarts {
+                stop_all(&mut actors);
+                break Err(anyhow!(
+                    "learner exited ({status}): {}{}",
+                    learner.error_line(),
+                    if sup.learner_restarts > 0 {
+                        format!(" (after {learner_restarts} restarts)")
+                    } else {
+                        String::new()
+                    }
+                ));
+            }
+            learner_restarts += 1;
+            let wait = backoff(sup.backoff_ms, learner_restarts);
+            let has_ckpt = !dail_common::checkpoint::list(&dir.join(CHECKPOINT_DIR))?.is_empty();
+            eprintln!(
+                "dail: learner died ({status}); restart {learner_restarts}/{} in {wait:?} {}",
+                sup.learner_restarts,
+                if has_ckpt {
+                    "from the newest valid checkpoint"
+                } else {
+                    "from scratch (no checkpoint yet)"
+                }
+            );
+            std::thread::sleep(wait);
+            learner = start_learner(dir, has_ckpt, &interrupted)?;
+            continue;
+        }
+        for (i, a) in actors.iter_mut().enumerate() {
+            let Some(s) = a.try_wait()? else { continue };
+            a.join();
+            if s.success() {
+                continue;
+            }
+            if actor_restarts[i] >= sup.actor_restarts {
+                let msg = format!("{} exited ({s}): {}", a.name, a.error_line());
+                learner.signal(libc::SIGTERM);
+                learner.wait_for_exit(EXIT_GRACE);
+                stop_all(&mut actors);
+                return Err(anyhow!(msg));
+            }
+            actor_restarts[i] += 1;
+            let wait = backoff(sup.backoff_ms, actor_restarts[i]);
+            eprintln!(
+                "dail: {} died ({s}); respawn {}/{} in {wait:?}",
+                a.name, actor_restarts[i], sup.actor_restarts
+            );
+            std::thread::sleep(wait);
+            *a = spawn_actor(i)?;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let _ = std::fs::remove_file(dir.join(READY_FILE));
+    outcome?;
+    let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
+    print_summary(&summary)
+}
+
+/// Exponential backoff: `base · 2^(n−1)`, at most 8 s.
+fn backoff(base_ms: u64, n: u32) -> Duration {
+    Duration::from_millis(base_ms.saturating_mul(1 << (n.min(16) - 1)).min(8_000))
+}
+
+fn stop_all(children: &mut [ChildProc]) {
+    for c in children.iter() {
+        c.signal(libc::SIGTERM);
+    }
+    for c in children.iter_mut() {
+        c.wait_for_exit(EXIT_GRACE);
+    }
+}
+
+/// Starts the learner and waits until its services exist (start-up failures are final: a
+/// learner that cannot start will not start on a retry either).
+fn start_learner(dir: &Path, resume: bool, interrupted: &AtomicBool) -> Result<ChildProc> {
+    let dir_s = dir.display().to_string();
+    let mut args = vec!["learner", "--run", dir_s.as_str()];
     if resume {
-        learner_args.push("--resume");
+        args.push("--resume");
     }
     let _ = std::fs::remove_file(dir.join(READY_FILE));
-    let mut learner = ChildProc::spawn("learner", &learner_args)?;
+    let mut learner = ChildProc::spawn("learner", &args)?;
     let t0 = Instant::now();
     while !dir.join(READY_FILE).exists() {
         if let Some(status) = learner.try_wait()? {
@@ -322,74 +436,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut actors = Vec::with_capacity(cfg.actors);
-    for i in 0..cfg.actors {
-        let id = i.to_string();
-        actors.push(ChildProc::spawn(
-            &format!("actor {i}"),
-            &["actor", "--run", &dir_s, "--id", &id],
-        )?);
-    }
-
-    // Supervise until the learner ends or something fails.
-    let outcome: Result<()> = loop {
-        if interrupted.load(Ordering::SeqCst) {
-            // The terminal's SIGINT reached every child too; make sure the learner finishes.
-            learner.signal(libc::SIGINT);
-            let status = learner.wait_for_exit(EXIT_GRACE);
-            for a in &mut actors {
-                a.signal(libc::SIGTERM);
-                a.wait_for_exit(EXIT_GRACE);
-            }
-            break Err(anyhow!(
-                "interrupted (learner {status}); partial results in {dir_s}"
-            ));
-        }
-        if let Some(status) = learner.try_wait()? {
-            learner.join();
-            let mut actor_fail = None;
-            for a in &mut actors {
-                let s = a.wait_for_exit(EXIT_GRACE);
-                if !s.success() && actor_fail.is_none() {
-                    actor_fail = Some(format!("{} exited ({s}): {}", a.name, a.error_line()));
-                }
-            }
-            if !status.success() {
-                break Err(anyhow!(
-                    "learner exited ({status}): {}",
-                    learner.error_line()
-                ));
-            }
-            if let Some(f) = actor_fail {
-                tracing::warn!("{f}");
-            }
-            break Ok(());
-        }
-        let mut failed = None;
-        for a in &mut actors {
-            if let Some(s) = a.try_wait()? {
-                if !s.success() {
-                    a.join();
-                    failed = Some(format!("{} exited ({s}): {}", a.name, a.error_line()));
-                    break;
-                }
-            }
-        }
-        if let Some(f) = failed {
-            learner.signal(libc::SIGTERM);
-            learner.wait_for_exit(EXIT_GRACE);
-            for a in &mut actors {
-                a.signal(libc::SIGTERM);
-                a.wait_for_exit(EXIT_GRACE);
-            }
-            break Err(anyhow!(f));
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let _ = std::fs::remove_file(dir.join(READY_FILE));
-    outcome?;
-    let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
-    print_summary(&summary)
+    Ok(learner)
 }
 
 fn print_summary(summary: &Summary) -> Result<()> {

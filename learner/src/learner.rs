@@ -93,6 +93,7 @@ pub struct Learner<S: Service> {
     last_update_at: Instant,
     steps_at_last_update: u64,
     wall_offset: f64,
+    epoch: u32,
 }
 
 impl<S: Service> Learner<S> {
@@ -166,6 +167,7 @@ impl<S: Service> Learner<S> {
             last_update_at: Instant::now(),
             steps_at_last_update: 0,
             wall_offset: 0.0,
+            epoch: rand::random::<u32>() | 1,
             cfg,
         };
         l.publish(false)?;
@@ -203,6 +205,8 @@ impl<S: Service> Learner<S> {
             obs_dim: od as u32,
             steps_per_env: self.steps_per_env(),
             live_actors: self.live_actors() as u32,
+            learner_epoch: self.epoch,
+            reserved: 0,
         };
         let params = self.trpo.policy.params();
         let norm = &self.norm;
@@ -259,6 +263,7 @@ impl<S: Service> Learner<S> {
         // Fragments: keep the current version only.
         let mut progressed = false;
         let batch_cap = self.cfg.trpo.batch_steps;
+        let epoch = self.epoch;
         let (version, batch, actors, counters) = (
             self.version,
             &mut self.batch,
@@ -286,7 +291,8 @@ impl<S: Service> Learner<S> {
                 }
             }
             a.next_seq = Some(h.seq + 1);
-            if h.policy_version != version {
+            // Another version, or this version number of a dead learner incarnation: stale.
+            if h.policy_version != version || h.learner_epoch != epoch {
                 counters.stale_fragments += 1;
                 return;
             }

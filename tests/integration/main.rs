@@ -1,4 +1,5 @@
 //! Integration tests: every module launches the real `dail` binary.
 mod bad_input;
 mod env_replay;
+mod fault_injection;
 mod train;
