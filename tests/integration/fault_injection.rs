@@ -2,7 +2,6 @@
 //! Every run must finish, every checkpoint must stay readable, no kill may lose more than one
 //! checkpoint interval of progress, and CartPole TRPO must still end solved.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -74,13 +73,13 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
         x ^= x >> 7;
         x ^= x << 17;
         std::thread::sleep(Duration::from_millis(250 + x % 650));
-        let target = if lk < learner_kills && (ak >= actor_kills || x % 3 != 0) {
+        let target = if lk < learner_kills && (ak >= actor_kills || !x.is_multiple_of(3)) {
             format!("learner --run {run_s}")
         } else {
             format!("actor --run {run_s} --id {}", x % 2)
         };
-        // Only kill a learner that is past start-up (its checkpoint dir may still be empty).
         if let Some(&pid) = pids_with(&target).first() {
+            // SAFETY: kill(2) on a pid of this test's own run.
             unsafe { libc::kill(pid, libc::SIGKILL) };
             if target.starts_with("learner") {
                 lk += 1;
@@ -162,7 +161,6 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
     eprintln!(
         "{name}: {lk} learner kills, {ak} actor kills, {verified} checkpoints verified, max lost {max_lost} updates, eval {mean:.1}"
     );
-    let _ = Path::new(&run);
     Outcome {
         learner_kills: lk,
         actor_kills: ak,
