@@ -104,6 +104,21 @@ pub fn validate_run_id(run_id: &str) -> Result<(), CommonError> {
     }
 }
 
+/// The process-wide "SIGINT or SIGTERM received" flag, registered on first use. It stays set,
+/// so every loop that checks it sees the request.
+pub fn termination_flag() -> &'static std::sync::Arc<std::sync::atomic::AtomicBool> {
+    static FLAG: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+        std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // Registration only fails for forbidden signals; these two are allowed.
+            let _ = signal_hook::flag::register(sig, std::sync::Arc::clone(&flag));
+        }
+        flag
+    })
+}
+
 type PubSub<S, P, H> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, P, H>;
 type EventSvc<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
 
@@ -144,10 +159,13 @@ pub fn open_services<S: Service>(
     node_name: &str,
 ) -> Result<Services<S>, CommonError> {
     validate_run_id(&spec.run_id)?;
+    termination_flag();
     let name = NodeName::new(node_name).map_err(|e| CommonError::transport("node name", e))?;
     let node = NodeBuilder::new()
         .name(&name)
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        // iceoryx2's own flag is reset by every read (one reader consumes it for all), so
+        // termination is tracked by `termination_flag` instead.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
         .map_err(|e| CommonError::transport("node", e))?;
     let attrs = spec.attributes()?;
@@ -228,13 +246,9 @@ impl<S: Service> Services<S> {
         &self.spec
     }
 
-    /// True once SIGINT/SIGTERM reached this process.
+    /// True once SIGINT/SIGTERM reached this process (and from then on).
     pub fn termination_requested(&self) -> bool {
-        matches!(
-            self.node.wait(Duration::ZERO),
-            Err(iceoryx2::node::NodeWaitFailure::TerminationRequest)
-                | Err(iceoryx2::node::NodeWaitFailure::Interrupt)
-        )
+        termination_flag().load(std::sync::atomic::Ordering::SeqCst)
     }
 
     /// Removes shared-memory resources left behind by dead processes (of any run).

@@ -25,6 +25,9 @@ pub enum Command {
     /// Continue a run from its newest valid checkpoint, with the same or another actor count.
     #[command(after_help = "Example:\n  dail resume --run runs/cp0 --actors 4")]
     Resume(ResumeArgs),
+    /// Change the number of actors of a running training (they join or leave; no restart).
+    #[command(after_help = "Example:\n  dail scale --run runs/cp0 --actors 4")]
+    Scale(ScaleArgs),
     /// Re-evaluate a saved run with deterministic actions.
     #[command(after_help = "Example:\n  dail eval --run runs/cp0 --episodes 100 --json")]
     Eval(EvalArgs),
@@ -123,6 +126,17 @@ pub struct ReplayArgs {
     /// File with one JSON action per line.
     #[arg(long)]
     pub actions: PathBuf,
+}
+
+/// Arguments of `dail scale`.
+#[derive(Debug, Args)]
+pub struct ScaleArgs {
+    /// Run directory of a training in progress.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Actor processes from now on.
+    #[arg(long)]
+    pub actors: usize,
 }
 
 /// Arguments of `dail resume`.

@@ -39,6 +39,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Train(a) => supervisor::train(a),
         Command::Resume(a) => supervisor::resume(a),
+        Command::Scale(a) => supervisor::scale(a),
         Command::Eval(a) => roles::eval(a),
         Command::Demos(a) => roles::demos(a),
         Command::Report(a) => report::report(a),

@@ -16,7 +16,7 @@ use dail_common::config::Config;
 use dail_learner::learner::CHECKPOINT_DIR;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
-use crate::cli::{ResumeArgs, TrainArgs};
+use crate::cli::{ResumeArgs, ScaleArgs, TrainArgs};
 use crate::roles::RUN_ID_FILE;
 
 /// Marker the learner writes once its services exist and version 0 is published.
@@ -366,6 +366,21 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
             learner = start_learner(dir, has_ckpt, &interrupted)?;
             continue;
         }
+        if let Some(n) = read_scale_request(dir)? {
+            if n != actors.len() {
+                eprintln!("dail: scaling from {} to {n} actor(s)", actors.len());
+                while actors.len() > n {
+                    let mut a = actors.pop().expect("non-empty");
+                    a.signal(libc::SIGTERM);
+                    a.wait_for_exit(EXIT_GRACE);
+                }
+                actor_restarts.truncate(actors.len());
+                while actors.len() < n {
+                    actors.push(spawn_actor(actors.len())?);
+                    actor_restarts.push(0);
+                }
+            }
+        }
         for (i, a) in actors.iter_mut().enumerate() {
             let Some(s) = a.try_wait()? else { continue };
             a.join();
@@ -394,6 +409,58 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
     outcome?;
     let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
     print_summary(&summary)
+}
+
+/// File through which `dail scale` asks a running supervisor for another actor count.
+pub const SCALE_FILE: &str = "actors.request";
+
+/// Reads (and consumes) a pending scale request.
+fn read_scale_request(dir: &Path) -> Result<Option<usize>> {
+    let path = dir.join(SCALE_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(anyhow!("{}: {e}", path.display())),
+    };
+    let _ = std::fs::remove_file(&path);
+    match text.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(Some(n)),
+        _ => {
+            tracing::warn!(
+                "{}: ignoring scale request '{}'",
+                path.display(),
+                text.trim()
+            );
+            Ok(None)
+        }
+    }
+}
+
+/// `dail scale --run DIR --actors M`: asks the supervisor of a running training to make actors
+/// join or leave; the learner adapts its quota to the live actors without restarting.
+pub fn scale(a: ScaleArgs) -> Result<()> {
+    let (cfg, _) = crate::roles::load_run(&a.run)?;
+    if a.actors == 0 || a.actors > cfg.transport.max_actors {
+        bail!(
+            "--actors must lie in 1..={} (transport.max_actors of this run)",
+            cfg.transport.max_actors
+        );
+    }
+    if !a.run.join(READY_FILE).exists() {
+        bail!(
+            "{} is not training right now (no running learner)",
+            a.run.display()
+        );
+    }
+    let tmp = a.run.join(format!("{SCALE_FILE}.tmp"));
+    std::fs::write(&tmp, format!("{}\n", a.actors)).with_context(|| tmp.display().to_string())?;
+    std::fs::rename(&tmp, a.run.join(SCALE_FILE)).with_context(|| a.run.display().to_string())?;
+    eprintln!(
+        "dail: asked {} to run {} actor(s)",
+        a.run.display(),
+        a.actors
+    );
+    Ok(())
 }
 
 /// Exponential backoff: `base · 2^(n−1)`, at most 8 s.

@@ -184,7 +184,13 @@ impl<S: Service> Learner<S> {
     }
 
     fn steps_per_env(&self) -> u32 {
-        let live = self.live_actors().max(self.cfg.actors).max(1);
+        // Before all configured actors joined, plan for all of them; after, for those alive
+        // (actors may join or leave while a run trains: `dail scale`).
+        let live = if self.joined {
+            self.live_actors().max(1)
+        } else {
+            self.cfg.actors.max(1)
+        };
         let per = self
             .cfg
             .trpo

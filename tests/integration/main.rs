@@ -2,4 +2,5 @@
 mod bad_input;
 mod env_replay;
 mod fault_injection;
+mod scaling;
 mod train;

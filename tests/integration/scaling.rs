@@ -1,0 +1,126 @@
+//! Live scaling: actors join and leave a running training (2 → 4 → 1) and the learner adapts
+//! without restarting.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use dail_tests::{dail_bin, read_json, run_dail, scratch, show};
+
+fn live_actors(metrics: &str) -> Vec<u64> {
+    metrics
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .map(|r| r["transport/live_actors"].as_u64().unwrap())
+        .collect()
+}
+
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "watchdog: waited too long for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn scale_two_to_four_to_one_while_training() {
+    let dir = scratch("scaling");
+    let run = dir.join("run");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 40960\ntarget_return = 1000.0\neval_every_steps = 0\n[trpo]\nbatch_steps = 512\n",
+    )
+    .unwrap();
+    let mut child = Command::new(dail_bin())
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let metrics = run.join("metrics.jsonl");
+    let read = || std::fs::read_to_string(&metrics).unwrap_or_default();
+    wait_until("3 updates with 2 actors", || {
+        live_actors(&read()).len() >= 3
+    });
+    let r = run.to_str().unwrap();
+    let out = run_dail(
+        &["scale", "--run", r, "--actors", "4"],
+        Duration::from_secs(30),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    wait_until("an update with 4 live actors", || {
+        live_actors(&read()).contains(&4)
+    });
+    let out = run_dail(
+        &["scale", "--run", r, "--actors", "1"],
+        Duration::from_secs(30),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    wait_until("an update with 1 live actor", || {
+        live_actors(&read())
+            .iter()
+            .skip_while(|&&n| n != 4)
+            .any(|&n| n == 1)
+    });
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(300) {
+            let _ = child.kill();
+            panic!("watchdog: run did not finish");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    assert!(status.success(), "{stderr}");
+    assert!(
+        stderr.contains("scaling from 2 to 4") && stderr.contains("scaling from 4 to 1"),
+        "{stderr}"
+    );
+    let seq = live_actors(&read());
+    let first4 = seq.iter().position(|&n| n == 4).unwrap();
+    assert!(seq[..first4].contains(&2), "{seq:?}");
+    assert!(seq[first4..].contains(&1), "{seq:?}");
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(
+        s["env_steps_trained"].as_u64().unwrap() >= 40960,
+        true,
+        "{s}"
+    );
+    assert_eq!(s["stale_fragments"], 0, "{s}");
+}
+
+/// `dail scale` on a run that is not training is a one-line error.
+#[test]
+fn scale_needs_a_running_training() {
+    let out = run_dail(
+        &["scale", "--run", "/nonexistent/run", "--actors", "2"],
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("/nonexistent/run") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+}
