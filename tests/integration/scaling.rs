@@ -102,11 +102,7 @@ fn scale_two_to_four_to_one_while_training() {
     assert!(seq[..first4].contains(&2), "{seq:?}");
     assert!(seq[first4..].contains(&1), "{seq:?}");
     let s = read_json(&run.join("summary.json"));
-    assert_eq!(
-        s["env_steps_trained"].as_u64().unwrap() >= 40960,
-        true,
-        "{s}"
-    );
+    assert!(s["env_steps_trained"].as_u64().unwrap() >= 40960, "{s}");
     assert_eq!(s["stale_fragments"], 0, "{s}");
 }
 
