@@ -153,6 +153,21 @@ impl Algo {
         })
     }
 
+    /// The discriminator networks' state, for rollback (None without a discriminator).
+    pub fn gan_state(&self) -> Option<crate::dail_gan::DailGanState> {
+        match self {
+            Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } => Some(gan.state()),
+            _ => None,
+        }
+    }
+
+    /// Restores what [`Algo::gan_state`] returned.
+    pub fn restore_gan_state(&mut self, st: Option<crate::dail_gan::DailGanState>) {
+        if let (Algo::DailGan { gan, .. } | Algo::Gail { gan, .. }, Some(st)) = (self, st) {
+            gan.load_state(st).expect("state of this very network");
+        }
+    }
+
     /// True for algorithms that do not train on rollouts.
     pub fn is_offline(&self) -> bool {
         matches!(self, Algo::Bc | Algo::Random)

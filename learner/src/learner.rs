@@ -29,7 +29,7 @@ use crate::bc;
 use crate::error::LearnerError;
 use crate::rollout::Batch;
 use crate::run_files::{write_json, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE};
-use crate::trpo::Trpo;
+use crate::trpo::{Trpo, TrpoStats};
 use dail_common::checkpoint::{newest_valid, Checkpoint, Tensor};
 
 /// How long the learner waits for the configured actors to join.
@@ -65,6 +65,7 @@ struct Counters {
     rejected_fragments: u64,
     lost_fragments: u64,
     surplus_fragments: u64,
+    skipped_updates: u64,
 }
 
 /// The learner of one run.
@@ -387,10 +388,30 @@ impl<S: Service> Learner<S> {
         // The update's random stream is a function of (seed, update index), so a resumed run
         // draws what the uninterrupted one would have.
         self.rng = stream(self.cfg.seed, u64::MAX - 1, 1, self.counters.updates + 1);
-        let (rewards, algo_metrics) = self.algo.rewards(&self.batch, &mut self.rng);
-        let stats = self
-            .trpo
-            .update(&self.batch, &rewards, &self.norm, &mut self.rng);
+        let (stats, algo_metrics) = match guarded_update(
+            &mut self.trpo,
+            &mut self.algo,
+            &self.batch,
+            &self.norm,
+            &mut self.rng,
+        ) {
+            Guarded::Applied(stats, m) => (stats, m),
+            Guarded::RolledBack(why) => {
+                // The batch is discarded; actors get a fresh quota under a new version number
+                // with the unchanged parameters.
+                self.counters.skipped_updates += 1;
+                tracing::warn!(
+                    update = self.counters.updates + 1,
+                    "update skipped and rolled back: {why}"
+                );
+                self.version += 1;
+                self.batch.clear();
+                for a in self.actors.values_mut() {
+                    a.done_version = None;
+                }
+                return Ok(());
+            }
+        };
         let update_s = t0.elapsed().as_secs_f64();
         // The normaliser moves after the update, so version v's policy and stats stay paired.
         self.rms
@@ -467,6 +488,7 @@ impl<S: Service> Learner<S> {
             "transport/rejected_fragments": self.counters.rejected_fragments,
             "transport/lost_fragments": self.counters.lost_fragments,
             "transport/surplus_fragments": self.counters.surplus_fragments,
+            "debug/skipped_updates": self.counters.skipped_updates,
             "transport/live_actors": self.live_actors(),
         });
         if let Some(m) = ep_mean {
@@ -541,7 +563,7 @@ impl<S: Service> Learner<S> {
                     "env_steps": c.env_steps, "env_steps_trained": c.env_steps_trained,
                     "updates": c.updates, "stale_fragments": c.stale_fragments,
                     "rejected_fragments": c.rejected_fragments, "lost_fragments": c.lost_fragments,
-                    "surplus_fragments": c.surplus_fragments,
+                    "surplus_fragments": c.surplus_fragments, "skipped_updates": c.skipped_updates,
                 },
                 "value_adam_t": self.trpo.value_opt.t,
                 "normalizer": self.rms,
@@ -655,6 +677,7 @@ impl<S: Service> Learner<S> {
             rejected_fragments: get_u64(cm, "rejected_fragments")?,
             lost_fragments: get_u64(cm, "lost_fragments")?,
             surplus_fragments: get_u64(cm, "surplus_fragments")?,
+            skipped_updates: cm["skipped_updates"].as_u64().unwrap_or(0),
         };
         self.trpo.policy = policy;
         self.trpo.value = value;
@@ -749,6 +772,52 @@ impl<S: Service> Learner<S> {
     }
 }
 
+/// Outcome of [`guarded_update`].
+pub enum Guarded {
+    /// The update was applied; its TRPO statistics and the algorithm's metrics.
+    Applied(TrpoStats, serde_json::Map<String, serde_json::Value>),
+    /// Something non-finite appeared; every network is as before the update. Why, in words.
+    RolledBack(String),
+}
+
+/// Rewards (training a discriminator where there is one) and one TRPO update, undone entirely
+/// if a reward, a loss or a parameter comes out non-finite.
+pub fn guarded_update(
+    trpo: &mut Trpo,
+    algo: &mut Algo,
+    batch: &Batch,
+    norm: &ObsNormalizer,
+    rng: &mut StdRng,
+) -> Guarded {
+    let trpo_backup = trpo.clone();
+    let gan_backup = algo.gan_state();
+    let restore = |trpo: &mut Trpo, algo: &mut Algo, why: String| {
+        *trpo = trpo_backup.clone();
+        algo.restore_gan_state(gan_backup.clone());
+        Guarded::RolledBack(why)
+    };
+    let (rewards, metrics) = algo.rewards(batch, rng);
+    if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
+        return restore(trpo, algo, format!("reward of row {i} is {}", rewards[i]));
+    }
+    let stats = trpo.update(batch, &rewards, norm, rng);
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    if !stats.kl.is_finite() || !stats.value_loss.is_finite() || !stats.surrogate_new.is_finite() {
+        return restore(
+            trpo,
+            algo,
+            format!(
+                "non-finite loss (kl {}, value {})",
+                stats.kl, stats.value_loss
+            ),
+        );
+    }
+    if !finite(&trpo.policy.params()) || !finite(&trpo.value.params()) {
+        return restore(trpo, algo, "non-finite network parameters".into());
+    }
+    Guarded::Applied(stats, metrics)
+}
+
 fn flat(name: &str, data: Vec<f32>) -> Tensor {
     Tensor::new(name, vec![data.len()], data)
 }
@@ -756,4 +825,97 @@ fn flat(name: &str, data: Vec<f32>) -> Tensor {
 /// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.
 pub fn final_eval_seed(seed: u64) -> u64 {
     mix(seed ^ 0x5EED_E7A1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rollout::Segment;
+    use rand::SeedableRng;
+
+    fn setup() -> (Trpo, Batch) {
+        let cfg = Config::for_task("cartpole").unwrap();
+        let spec = env_spec("CartPole-v1").unwrap();
+        let mut rng = StdRng::seed_from_u64(0);
+        let policy = policy_for(&cfg, &spec, &mut rng);
+        let value = Mlp::new(&[4, 64, 64, 1], cfg.policy.activation, 1.0, &mut rng);
+        let trpo = Trpo::new(policy, value, cfg.trpo.clone());
+        let mut b = Batch::new(4, 1);
+        for i in 0..64 {
+            b.obs.extend_from_slice(&[0.01 * i as f32, 0.0, 0.02, 0.0]);
+            b.next_obs
+                .extend_from_slice(&[0.01 * i as f32, 0.0, 0.02, 0.0]);
+            b.actions.push((i % 2) as f32);
+            b.actor_logp.push(-std::f32::consts::LN_2);
+            b.env_rewards.push(1.0);
+            b.episode_step.push(i);
+            b.terminated.push(false);
+            b.truncated.push(false);
+        }
+        b.segments.push(Segment { start: 0, len: 64 });
+        (trpo, b)
+    }
+
+    /// A NaN reward (as a diverged discriminator would give) rolls the whole update back.
+    #[test]
+    fn non_finite_reward_rolls_the_update_back() {
+        let (mut trpo, mut b) = setup();
+        b.env_rewards[7] = f32::NAN;
+        let before = (
+            trpo.policy.params(),
+            trpo.value.params(),
+            trpo.value_opt.clone(),
+        );
+        let mut rng = StdRng::seed_from_u64(1);
+        let out = guarded_update(
+            &mut trpo,
+            &mut Algo::Trpo,
+            &b,
+            &ObsNormalizer::identity(4),
+            &mut rng,
+        );
+        match out {
+            Guarded::RolledBack(why) => assert!(why.contains("row 7"), "{why}"),
+            Guarded::Applied(..) => panic!("a NaN reward was trained on"),
+        }
+        assert_eq!(
+            before,
+            (
+                trpo.policy.params(),
+                trpo.value.params(),
+                trpo.value_opt.clone()
+            )
+        );
+    }
+
+    /// A huge observation that overflows the value fit to Inf is caught after the update.
+    #[test]
+    fn non_finite_parameters_roll_the_update_back() {
+        let (mut trpo, mut b) = setup();
+        b.env_rewards.iter_mut().for_each(|r| *r = f32::MAX);
+        let before = trpo.policy.params();
+        let mut rng = StdRng::seed_from_u64(1);
+        let out = guarded_update(
+            &mut trpo,
+            &mut Algo::Trpo,
+            &b,
+            &ObsNormalizer::identity(4),
+            &mut rng,
+        );
+        assert!(
+            matches!(out, Guarded::RolledBack(_)),
+            "overflowing update applied"
+        );
+        assert_eq!(before, trpo.policy.params());
+        // A sane batch still updates.
+        let (mut trpo, b) = setup();
+        let out = guarded_update(
+            &mut trpo,
+            &mut Algo::Trpo,
+            &b,
+            &ObsNormalizer::identity(4),
+            &mut rng,
+        );
+        assert!(matches!(out, Guarded::Applied(..)));
+    }
 }
