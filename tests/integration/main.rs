@@ -3,5 +3,6 @@ mod bad_input;
 mod checkpoints;
 mod env_replay;
 mod fault_injection;
+mod isolation;
 mod scaling;
 mod train;
