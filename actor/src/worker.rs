@@ -49,6 +49,27 @@ pub struct ActorStats {
     pub episodes: u64,
 }
 
+/// What [`ActorWorker::snapshot`] captures.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ActorSnapshot {
+    /// [`crate::env::Env::snapshot`] of every env copy.
+    pub envs: Vec<Vec<f64>>,
+    /// Current raw observation of every env copy.
+    pub cur_obs: Vec<f32>,
+    /// Return so far of every env copy's episode.
+    pub ep_return: Vec<f64>,
+    /// Length so far of every env copy's episode.
+    pub ep_len: Vec<u32>,
+    /// Next fragment sequence number.
+    pub seq: u64,
+    /// Env steps taken.
+    pub env_steps: u64,
+    /// Fragments sent.
+    pub fragments_sent: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+}
+
 /// One actor: env copies, the policy copy, and its ports.
 pub struct ActorWorker<S: Service> {
     id: usize,
@@ -73,6 +94,7 @@ pub struct ActorWorker<S: Service> {
     scratch_act: Vec<f32>,
     scratch_logp: Vec<f32>,
     seq: u64,
+    seed: u64,
     run_tag: u64,
     heartbeat_every: Duration,
     last_heartbeat: Option<Instant>,
@@ -126,6 +148,7 @@ impl<S: Service> ActorWorker<S> {
             scratch_act: vec![0.0; k * layout.act_dim],
             scratch_logp: vec![0.0; k],
             seq: 0,
+            seed: cfg.seed,
             run_tag: run_tag(run_id),
             heartbeat_every: Duration::from_millis(cfg.transport.heartbeat_ms),
             last_heartbeat: None,
@@ -143,6 +166,43 @@ impl<S: Service> ActorWorker<S> {
     /// The policy version currently held (None before the first weights).
     pub fn version(&self) -> Option<u64> {
         self.version
+    }
+
+    /// Everything the actor remembers between fragments (serial-mode checkpoints): env
+    /// snapshots, the observation in hand, episode counters, sequence and statistics. Random
+    /// streams are functions of the version, so they need no state.
+    pub fn snapshot(&self) -> ActorSnapshot {
+        ActorSnapshot {
+            envs: self.envs.iter().map(|e| e.snapshot()).collect(),
+            cur_obs: self.cur_obs.clone(),
+            ep_return: self.ep_return.clone(),
+            ep_len: self.ep_len.clone(),
+            seq: self.seq,
+            env_steps: self.stats.env_steps,
+            fragments_sent: self.stats.fragments_sent,
+            episodes: self.stats.episodes,
+        }
+    }
+
+    /// Restores a [`ActorWorker::snapshot`] of an actor with the same config.
+    pub fn restore(&mut self, s: &ActorSnapshot) -> Result<(), ActorError> {
+        if s.envs.len() != self.envs.len() || s.cur_obs.len() != self.cur_obs.len() {
+            return Err(ActorError::BadWeights {
+                actor: self.id,
+                msg: "snapshot of another actor layout".into(),
+            });
+        }
+        for (e, snap) in self.envs.iter_mut().zip(&s.envs) {
+            e.restore(snap)?;
+        }
+        self.cur_obs.clone_from(&s.cur_obs);
+        self.ep_return.clone_from(&s.ep_return);
+        self.ep_len.clone_from(&s.ep_len);
+        self.seq = s.seq;
+        self.stats.env_steps = s.env_steps;
+        self.stats.fragments_sent = s.fragments_sent;
+        self.stats.episodes = s.episodes;
+        Ok(())
     }
 
     /// Does one bounded piece of work: take new weights if any, send one fragment if the quota
@@ -238,6 +298,17 @@ impl<S: Service> ActorWorker<S> {
             outcome = Ok(Some(false));
         })?;
         if let Some((v, e, q)) = quota {
+            // Random streams restart per version (functions of seed, actor, env copy and
+            // version), so a resumed run draws exactly what an uninterrupted one would.
+            self.act_rng = stream(self.seed, self.id as u64, purpose::ACTION, v + 1);
+            for (i, r) in self.env_rngs.iter_mut().enumerate() {
+                *r = stream(
+                    self.seed,
+                    self.id as u64,
+                    purpose::ENV,
+                    (i as u64) | ((v + 1) << 20),
+                );
+            }
             self.version = Some(v);
             self.epoch = e;
             self.quota_left = q;

@@ -151,6 +151,9 @@ pub struct ResumeArgs {
     /// New upper bound on trained env steps (to train longer than first planned).
     #[arg(long)]
     pub total_steps: Option<u64>,
+    /// Resume a `--serial` run in this one process (bit-identical to an uninterrupted run).
+    #[arg(long)]
+    pub serial: bool,
 }
 
 /// Arguments of the internal learner role.

@@ -239,10 +239,13 @@ fn markdown(
         md,
         "\nWall seconds per run (mean over seeds; training, learner start to stop):\n"
     );
-    let wall_head = head.replace("paper TRPO | paper GAMA-PA | paper DAIL-GAN |", " | | |");
+    let wall_head = head.replace(
+        "paper TRPO | paper GAMA-PA | paper DAIL-GAN |",
+        " — | — | — |",
+    );
     let _ = writeln!(md, "{wall_head}\n{rule}");
     for t in tasks {
-        let mut row = format!("| {t} | | | |");
+        let mut row = format!("| {t} | | | |").replace("| | | |", "| — | — | — |");
         for m in methods {
             match results.get(&(t.clone(), m.label)) {
                 Some(runs) if !runs.is_empty() => {

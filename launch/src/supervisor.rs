@@ -248,7 +248,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             cfg.seed,
             dir.display()
         );
-        let summary = crate::serial::run(cfg, &dir, &run_id)?;
+        let summary = crate::serial::run(cfg, &dir, &run_id, false)?;
         print_summary(&summary)?;
         return Ok(());
     }
@@ -293,6 +293,10 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
         cfg.actors,
         a.run.display()
     );
+    if a.serial {
+        let summary = crate::serial::run(cfg, &a.run, &run_id, true)?;
+        return print_summary(&summary);
+    }
     supervise(&cfg, &a.run, true)
 }
 

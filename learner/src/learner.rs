@@ -180,6 +180,21 @@ impl<S: Service> Learner<S> {
         self.version
     }
 
+    /// Policy updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.counters.updates
+    }
+
+    /// The run directory.
+    pub fn run_dir(&self) -> &Path {
+        &self.run_dir
+    }
+
+    /// The run's configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
     fn live_actors(&self) -> usize {
         self.actors.len()
     }

@@ -351,3 +351,59 @@ fn resume_without_checkpoint_is_refused() {
         "{stderr}"
     );
 }
+
+/// A serial run interrupted after its checkpoint at update 4 and resumed gives bit-identical
+/// parameters to the same run left alone until update 8.
+#[test]
+fn serial_resume_is_bit_exact() {
+    let dir = scratch("serial-resume");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\ncheckpoint_every_updates = 4\nkeep_checkpoints = 0\n[trpo]\nbatch_steps = 1024\n",
+    )
+    .unwrap();
+    let full = dir.join("full");
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--serial",
+            "--out",
+            full.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    // The interrupted twin: the same run as it stood right after checkpoint 4.
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(cut.join("checkpoints")).unwrap();
+    for f in ["config.toml", "run_id"] {
+        std::fs::copy(full.join(f), cut.join(f)).unwrap();
+    }
+    for f in ["ckpt-00000004.safetensors", "serial-actors-00000004.json"] {
+        std::fs::copy(
+            full.join("checkpoints").join(f),
+            cut.join("checkpoints").join(f),
+        )
+        .unwrap();
+    }
+    let out = run_dail(
+        &["resume", "--run", cut.to_str().unwrap(), "--serial"],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let a = read_json(&full.join("final_policy.json"));
+    let b = read_json(&cut.join("final_policy.json"));
+    assert_eq!(a["policy_version"], 8);
+    assert_eq!(
+        a, b,
+        "resumed parameters differ from the uninterrupted run's"
+    );
+    let (sa, sb) = (
+        read_json(&full.join("summary.json")),
+        read_json(&cut.join("summary.json")),
+    );
+    assert_eq!(sa["eval_mean"], sb["eval_mean"]);
+}

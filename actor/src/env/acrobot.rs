@@ -194,6 +194,21 @@ impl Env for Acrobot {
         Ok(())
     }
 
+    fn snapshot(&self) -> Vec<f64> {
+        let mut s = self.state.to_vec();
+        s.extend_from_slice(&[self.elapsed as f64, f64::from(u8::from(self.needs_reset))]);
+        s
+    }
+
+    fn restore(&mut self, snap: &[f64]) -> Result<(), EnvError> {
+        super::check_snapshot(&self.spec, snap, 2)?;
+        self.state = [snap[0], snap[1], snap[2], snap[3]];
+        self.elapsed = snap[4] as usize;
+        self.needs_reset = snap[5] != 0.0;
+
+        Ok(())
+    }
+
     fn state(&self) -> Vec<f64> {
         self.state.to_vec()
     }

@@ -112,6 +112,26 @@ impl Env for CartPole {
         Ok(())
     }
 
+    fn snapshot(&self) -> Vec<f64> {
+        let mut s = self.state.to_vec();
+        let beyond = self.steps_beyond_terminated.map_or(-1.0, |n| n as f64);
+        s.extend_from_slice(&[
+            self.elapsed as f64,
+            f64::from(u8::from(self.needs_reset)),
+            beyond,
+        ]);
+        s
+    }
+
+    fn restore(&mut self, snap: &[f64]) -> Result<(), EnvError> {
+        super::check_snapshot(&self.spec, snap, 3)?;
+        self.state = [snap[0], snap[1], snap[2], snap[3]];
+        self.elapsed = snap[4] as usize;
+        self.needs_reset = snap[5] != 0.0;
+        self.steps_beyond_terminated = (snap[6] >= 0.0).then_some(snap[6] as usize);
+        Ok(())
+    }
+
     fn state(&self) -> Vec<f64> {
         self.state.to_vec()
     }

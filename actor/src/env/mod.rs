@@ -173,11 +173,33 @@ pub trait Env: Send {
     /// The current physical state (see [`Env::set_state`] for the layout).
     fn state(&self) -> Vec<f64>;
 
+    /// Everything the environment remembers — physical state, step counter and flags — so
+    /// that [`Env::restore`] continues bit-identically (serial-mode checkpoints).
+    fn snapshot(&self) -> Vec<f64>;
+
+    /// Restores a [`Env::snapshot`] of the same environment.
+    fn restore(&mut self, snapshot: &[f64]) -> Result<(), EnvError>;
+
     /// One step. Discrete envs read the action index from `action[0]` (an `f32` holding an
     /// integer; anything else, or an index out of range, is [`EnvError::InvalidAction`]).
     /// Pendulum clips the torque to `[-2, 2]` as Gymnasium does (a NaN torque is rejected).
     /// Writes the next observation into `obs`.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepResult, EnvError>;
+}
+
+/// Checks a snapshot's length (`state_dim + extra` values).
+pub(crate) fn check_snapshot(spec: &EnvSpec, snap: &[f64], extra: usize) -> Result<(), EnvError> {
+    if snap.len() != spec.state_dim + extra || !snap.iter().all(|x| x.is_finite()) {
+        return Err(EnvError::BadState {
+            env: spec.id,
+            msg: format!(
+                "snapshot of {} values (expected {} finite values)",
+                snap.len(),
+                spec.state_dim + extra
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Gym IDs accepted by `make_env`.
@@ -455,5 +477,38 @@ mod tests {
         fn assert_send<T: Send>(_: &T) {}
         let env = make_env("Acrobot-v1").unwrap();
         assert_send(&env);
+    }
+
+    #[test]
+    fn snapshot_restore_continues_bit_identically() {
+        use rand::{Rng, SeedableRng};
+        for id in ENV_IDS {
+            let mut a = make_env(id).unwrap();
+            let spec = a.spec().clone();
+            let mut rng = StdRng::seed_from_u64(4);
+            let mut obs = vec![0.0f32; spec.obs_dim];
+            a.reset(&mut rng, &mut obs);
+            let act = |rng: &mut StdRng| -> Vec<f32> {
+                match &spec.action_space {
+                    ActionSpace::Discrete(n) => vec![rng.gen_range(0..*n) as f32],
+                    ActionSpace::Box { low, high } => vec![rng.gen_range(low[0]..high[0])],
+                }
+            };
+            for _ in 0..37 {
+                let x = act(&mut rng);
+                a.step(&x, &mut obs).unwrap();
+            }
+            let snap = a.snapshot();
+            let mut b = make_env(id).unwrap();
+            b.restore(&snap).unwrap();
+            let (mut oa, mut ob) = (obs.clone(), obs.clone());
+            for _ in 0..600 {
+                let x = act(&mut rng);
+                let ra = a.step(&x, &mut oa).unwrap();
+                let rb = b.step(&x, &mut ob).unwrap();
+                assert_eq!((ra, &oa), (rb, &ob), "{id}");
+            }
+            assert!(b.restore(&snap[1..]).is_err());
+        }
     }
 }

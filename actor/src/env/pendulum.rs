@@ -132,6 +132,21 @@ impl Env for Pendulum {
         Ok(())
     }
 
+    fn snapshot(&self) -> Vec<f64> {
+        let mut s = self.state.to_vec();
+        s.extend_from_slice(&[self.elapsed as f64, f64::from(u8::from(self.needs_reset))]);
+        s
+    }
+
+    fn restore(&mut self, snap: &[f64]) -> Result<(), EnvError> {
+        super::check_snapshot(&self.spec, snap, 2)?;
+        self.state = [snap[0], snap[1]];
+        self.elapsed = snap[2] as usize;
+        self.needs_reset = snap[3] != 0.0;
+
+        Ok(())
+    }
+
     fn state(&self) -> Vec<f64> {
         self.state.to_vec()
     }
