@@ -118,6 +118,9 @@ struct ChildProc {
     name: String,
     child: Child,
     last_line: Arc<Mutex<String>>,
+    /// Lines held back until [`ChildProc::go_live`] (a start-up failure then reports one line
+    /// instead of the child's log plus ours).
+    held: Arc<Mutex<Option<Vec<String>>>>,
     forwarder: Option<JoinHandle<()>>,
 }
 
@@ -142,9 +145,14 @@ impl ChildProc {
         let last_line = Arc::new(Mutex::new(String::new()));
         let last = Arc::clone(&last_line);
         let prefix = format!("[{name}] ");
+        let held = Arc::new(Mutex::new(Some(Vec::new())));
+        let hold = Arc::clone(&held);
         let forwarder = std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                eprintln!("{prefix}{line}");
+                match hold.lock().expect("not poisoned").as_mut() {
+                    Some(buf) => buf.push(format!("{prefix}{line}")),
+                    None => eprintln!("{prefix}{line}"),
+                }
                 if !line.trim().is_empty() {
                     *last.lock().expect("not poisoned") = line;
                 }
@@ -153,9 +161,19 @@ impl ChildProc {
         Ok(Self {
             name: name.to_string(),
             child,
+            held,
             last_line,
             forwarder: Some(forwarder),
         })
+    }
+
+    /// Prints what was held back and streams from now on.
+    fn go_live(&self) {
+        if let Some(lines) = self.held.lock().expect("not poisoned").take() {
+            for l in lines {
+                eprintln!("{l}");
+            }
+        }
     }
 
     fn try_wait(&mut self) -> Result<Option<ExitStatus>> {
@@ -252,7 +270,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         print_summary(&summary)?;
         return Ok(());
     }
-    eprintln!(
+    let banner = format!(
         "dail: training {} with {} on {} actor(s), seed {} -> {}",
         cfg.task,
         cfg.algo,
@@ -260,7 +278,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         cfg.seed,
         dir.display()
     );
-    supervise(&cfg, &dir, false)
+    supervise(&cfg, &dir, false, &banner)
 }
 
 /// `dail resume --run DIR [--actors M]`: continues from the newest valid checkpoint, with the
@@ -285,7 +303,7 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
     std::fs::write(a.run.join(RUN_ID_FILE), format!("{run_id}\n"))
         .with_context(|| format!("writing {}", a.run.join(RUN_ID_FILE).display()))?;
     let _ = std::fs::remove_file(a.run.join(SUMMARY_FILE));
-    eprintln!(
+    let banner = format!(
         "dail: resuming {} {} seed {} on {} actor(s) in {}",
         cfg.task,
         cfg.algo,
@@ -297,21 +315,23 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
         let summary = crate::serial::run(cfg, &a.run, &run_id, true)?;
         return print_summary(&summary);
     }
-    supervise(&cfg, &a.run, true)
+    supervise(&cfg, &a.run, true, &banner)
 }
 
 /// Starts the learner (resuming if asked) and the actors of a prepared run directory and
 /// supervises them to the end.
-fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
+fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()> {
     let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
-    let mut learner = start_learner(dir, resume, &interrupted)?;
+    let mut learner = start_learner(dir, resume, &interrupted, Some(banner))?;
     let spawn_actor = |i: usize| {
         let id = i.to_string();
-        ChildProc::spawn(
+        let a = ChildProc::spawn(
             &format!("actor {i}"),
             &["actor", "--run", &dir_s, "--id", &id],
-        )
+        )?;
+        a.go_live();
+        Ok::<_, anyhow::Error>(a)
     };
     let mut actors = (0..cfg.actors)
         .map(spawn_actor)
@@ -367,7 +387,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool) -> Result<()> {
                 }
             );
             std::thread::sleep(wait);
-            learner = start_learner(dir, has_ckpt, &interrupted)?;
+            learner = start_learner(dir, has_ckpt, &interrupted, None)?;
             continue;
         }
         if let Some(n) = read_scale_request(dir)? {
@@ -483,7 +503,12 @@ fn stop_all(children: &mut [ChildProc]) {
 
 /// Starts the learner and waits until its services exist (start-up failures are final: a
 /// learner that cannot start will not start on a retry either).
-fn start_learner(dir: &Path, resume: bool, interrupted: &AtomicBool) -> Result<ChildProc> {
+fn start_learner(
+    dir: &Path,
+    resume: bool,
+    interrupted: &AtomicBool,
+    banner: Option<&str>,
+) -> Result<ChildProc> {
     let dir_s = dir.display().to_string();
     let mut args = vec!["learner", "--run", dir_s.as_str()];
     if resume {
@@ -507,6 +532,10 @@ fn start_learner(dir: &Path, resume: bool, interrupted: &AtomicBool) -> Result<C
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+    if let Some(b) = banner {
+        eprintln!("{b}");
+    }
+    learner.go_live();
     Ok(learner)
 }
 

@@ -120,3 +120,97 @@ fn unknown_env_id() {
         "MountainCar-v0",
     );
 }
+
+#[test]
+fn missing_demos() {
+    let dir = scratch("missing-demos");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"/nonexistent/pendulum.npz\"\n",
+    )
+    .unwrap();
+    let run = dir.join("run");
+    expect_error(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        "/nonexistent/pendulum.npz",
+    );
+}
+
+#[test]
+fn demos_of_the_wrong_dimensions() {
+    // CartPole demos given as the expert (Pendulum) demonstrations.
+    let dir = scratch("wrong-demos");
+    let demos = format!("{}/../demos/cartpole.npz", env!("CARGO_MANIFEST_DIR"));
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"{demos}\"\n"
+        ),
+    )
+    .unwrap();
+    let run = dir.join("run");
+    expect_error(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        "cartpole.npz",
+    );
+}
+
+/// A damaged demo file (one value overwritten: the archive's checksum no longer matches).
+/// NaN and Inf values inside a well-formed file are refused by `common::demos` (unit tests).
+#[test]
+fn damaged_demos_file() {
+    let dir = scratch("nan-demos");
+    let src = format!("{}/../demos/pendulum", env!("CARGO_MANIFEST_DIR"));
+    let npz = dir.join("p.npz");
+    let mut bytes = std::fs::read(format!("{src}.npz")).unwrap();
+    // Overwrite the first observation value (after the npy header of `observations`) with NaN.
+    let magic = b"\x93NUMPY";
+    let at = bytes.windows(6).position(|w| w == magic).unwrap();
+    let header_len = u16::from_le_bytes([bytes[at + 8], bytes[at + 9]]) as usize;
+    let data = at + 10 + header_len;
+    bytes[data..data + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&npz, bytes).unwrap();
+    std::fs::copy(format!("{src}.json"), dir.join("p.json")).unwrap();
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"{}\"\n",
+            npz.display()
+        ),
+    )
+    .unwrap();
+    let run = dir.join("run");
+    expect_error(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        "p.npz",
+    );
+}
+
+#[test]
+fn out_of_range_config_value() {
+    let dir = scratch("out-of-range");
+    let cfg = dir.join("c.toml");
+    std::fs::write(&cfg, "task = \"cartpole\"\n[trpo]\ngamma = 1.5\n").unwrap();
+    expect_error(&["train", "--config", cfg.to_str().unwrap()], "trpo.gamma");
+}
