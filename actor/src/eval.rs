@@ -39,32 +39,26 @@ impl EvalResult {
     }
 }
 
-/// Runs `episodes` episodes of `env_id` with deterministic actions. Episode `e` resets from the
-/// evaluation stream `(seed, e)`, so two evaluations with the same seed see the same starts.
-pub fn evaluate(
-    policy: &Policy,
-    norm: &ObsNormalizer,
+/// Runs `episodes` episodes of `env_id`, `choose(obs, action)` picking each action. Episode `e`
+/// resets from the evaluation stream `(seed, e)`, so two evaluations with the same seed see the
+/// same starts.
+fn run_episodes(
     env_id: &str,
     episodes: usize,
     seed: u64,
+    mut choose: impl FnMut(&[f32], &mut [f32]),
 ) -> Result<EvalResult, ActorError> {
     let mut env = make_env(env_id)?;
     let spec = env.spec().clone();
-    let act_dim = spec.action_space.dim();
     let mut obs = vec![0.0f32; spec.obs_dim];
-    let mut nobs = vec![0.0f32; spec.obs_dim];
-    let mut action = vec![0.0f32; act_dim];
-    let mut logp = [0.0f32];
-    let mut returns = Vec::with_capacity(episodes);
-    let mut lengths = Vec::with_capacity(episodes);
-    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+    let mut action = vec![0.0f32; spec.action_space.dim()];
+    let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
     for e in 0..episodes {
         let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
         env.reset(&mut rng, &mut obs);
         let (mut ret, mut len) = (0.0, 0);
         loop {
-            norm.apply(&obs, &mut nobs);
-            policy.act(&nobs, 1, true, &mut dummy, &mut action, &mut logp);
+            choose(&obs, &mut action);
             let step = env.step(&action, &mut obs)?;
             ret += step.reward;
             len += 1;
@@ -78,38 +72,35 @@ pub fn evaluate(
     Ok(EvalResult::from_episodes(returns, lengths))
 }
 
+/// Runs `episodes` episodes of `env_id` with deterministic actions (argmax / mean).
+pub fn evaluate(
+    policy: &Policy,
+    norm: &ObsNormalizer,
+    env_id: &str,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalResult, ActorError> {
+    let mut nobs = vec![0.0f32; policy.obs_dim()];
+    let mut logp = [0.0f32];
+    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+    run_episodes(env_id, episodes, seed, |obs, action| {
+        norm.apply(obs, &mut nobs);
+        policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+    })
+}
+
 /// Runs `episodes` episodes of `env_id` with uniformly random actions (the random-policy
 /// control), from the same evaluation starts as [`evaluate`].
 pub fn evaluate_random(env_id: &str, episodes: usize, seed: u64) -> Result<EvalResult, ActorError> {
     use rand::Rng;
-    let mut env = make_env(env_id)?;
-    let spec = env.spec().clone();
-    let mut obs = vec![0.0f32; spec.obs_dim];
-    let mut action = vec![0.0f32; spec.action_space.dim()];
+    let space = make_env(env_id)?.spec().action_space.clone();
     let mut act_rng = stream(seed, u64::MAX, purpose::ACTION, 1);
-    let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
-    for e in 0..episodes {
-        let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
-        env.reset(&mut rng, &mut obs);
-        let (mut ret, mut len) = (0.0, 0);
-        loop {
-            match &spec.action_space {
-                ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
-                ActionSpace::Box { low, high } => {
-                    for (j, a) in action.iter_mut().enumerate() {
-                        *a = act_rng.gen_range(low[j]..=high[j]);
-                    }
-                }
-            }
-            let step = env.step(&action, &mut obs)?;
-            ret += step.reward;
-            len += 1;
-            if step.terminated || step.truncated {
-                break;
+    run_episodes(env_id, episodes, seed, |_, action| match &space {
+        ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
+        ActionSpace::Box { low, high } => {
+            for (j, a) in action.iter_mut().enumerate() {
+                *a = act_rng.gen_range(low[j]..=high[j]);
             }
         }
-        returns.push(ret);
-        lengths.push(len);
-    }
-    Ok(EvalResult::from_episodes(returns, lengths))
+    })
 }

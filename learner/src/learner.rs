@@ -44,6 +44,17 @@ struct ActorInfo {
     env_steps: u64,
 }
 
+impl ActorInfo {
+    fn new(now: Instant) -> Self {
+        Self {
+            last_seen: now,
+            done_version: None,
+            next_seq: None,
+            env_steps: 0,
+        }
+    }
+}
+
 /// Result of one [`Learner::poll`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LearnerPoll {
@@ -255,12 +266,9 @@ impl<S: Service> Learner<S> {
                 leaving.push(hb.actor_id);
                 return;
             }
-            let a = actors.entry(hb.actor_id).or_insert(ActorInfo {
-                last_seen: now,
-                done_version: None,
-                next_seq: None,
-                env_steps: 0,
-            });
+            let a = actors
+                .entry(hb.actor_id)
+                .or_insert_with(|| ActorInfo::new(now));
             a.last_seen = now;
             a.env_steps = a.env_steps.max(hb.env_steps);
         })?;
@@ -300,12 +308,9 @@ impl<S: Service> Learner<S> {
             }
             let steps = u64::from(h.n_envs) * u64::from(h.n_steps);
             counters.env_steps += steps;
-            let a = actors.entry(h.actor_id).or_insert(ActorInfo {
-                last_seen: now,
-                done_version: None,
-                next_seq: None,
-                env_steps: 0,
-            });
+            let a = actors
+                .entry(h.actor_id)
+                .or_insert_with(|| ActorInfo::new(now));
             a.last_seen = now;
             if let Some(expect) = a.next_seq {
                 if h.seq > expect {

@@ -6,7 +6,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dail_common::checkpoint::Checkpoint;
-use dail_tests::{dail_bin, read_json, scratch};
+use dail_tests::{dail_bin, read_json, scratch, wait_child};
 
 /// Pids of live processes whose command line contains `needle`.
 fn pids_with(needle: &str) -> Vec<i32> {
@@ -88,26 +88,11 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
             }
         }
     }
-    // Let it finish, under a watchdog.
-    let t1 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if t1.elapsed() > Duration::from_secs(600) {
-            let _ = child.kill();
-            panic!("watchdog: run did not finish after the kills");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let mut stderr = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
+    let (status, stderr) = wait_child(
+        &mut child,
+        Duration::from_secs(600),
+        "the run after the kills",
+    );
     assert!(
         status.success(),
         "run failed after {lk} learner / {ak} actor kills:\n{stderr}"

@@ -4,7 +4,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dail_tests::{dail_bin, read_json, run_dail, scratch, show};
+use dail_tests::{dail_bin, read_json, run_dail, scratch, show, wait_child};
 
 fn live_actors(metrics: &str) -> Vec<u64> {
     metrics
@@ -73,25 +73,7 @@ fn scale_two_to_four_to_one_while_training() {
             .skip_while(|&&n| n != 4)
             .any(|&n| n == 1)
     });
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if t0.elapsed() > Duration::from_secs(300) {
-            let _ = child.kill();
-            panic!("watchdog: run did not finish");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    let mut stderr = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
+    let (status, stderr) = wait_child(&mut child, Duration::from_secs(300), "the scaled run");
     assert!(status.success(), "{stderr}");
     assert!(
         stderr.contains("scaling from 2 to 4") && stderr.contains("scaling from 4 to 1"),
