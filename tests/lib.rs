@@ -111,3 +111,22 @@ pub fn wait_child(
     }
     (status, stderr)
 }
+
+/// Writes a run config `toml` as `dir/c.toml` and returns its path.
+pub fn write_config(dir: &Path, toml: &str) -> PathBuf {
+    let path = dir.join("c.toml");
+    std::fs::write(&path, toml).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    path
+}
+
+/// Starts `dail ARGS` in the background (stdout discarded, stderr captured for
+/// [`wait_child`]).
+pub fn spawn_dail(args: &[&str]) -> std::process::Child {
+    Command::new(dail_bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn dail")
+}

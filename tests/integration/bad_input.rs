@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{run_dail, scratch, show};
+use dail_tests::{run_dail, scratch, show, write_config};
 
 fn expect_error(args: &[&str], needle: &str) {
     let out = run_dail(args, Duration::from_secs(60));
@@ -56,20 +56,17 @@ fn missing_config_file() {
 #[test]
 fn unknown_config_key() {
     let dir = scratch("unknown-key");
-    let cfg = dir.join("c.toml");
-    std::fs::write(&cfg, "task = \"cartpole\"\n[trpo]\nmax_kll = 0.01\n").unwrap();
+    let cfg = write_config(&dir, "task = \"cartpole\"\n[trpo]\nmax_kll = 0.01\n");
     expect_error(&["train", "--config", cfg.to_str().unwrap()], "max_kll");
 }
 
 #[test]
 fn wrong_value_type_in_config() {
     let dir = scratch("wrong-type");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = write_config(
+        &dir,
         "task = \"cartpole\"\n[trpo]\nbatch_steps = \"many\"\n",
-    )
-    .unwrap();
+    );
     expect_error(&["train", "--config", cfg.to_str().unwrap()], "batch_steps");
 }
 
@@ -124,12 +121,7 @@ fn unknown_env_id() {
 #[test]
 fn missing_demos() {
     let dir = scratch("missing-demos");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"/nonexistent/pendulum.npz\"\n",
-    )
-    .unwrap();
+    let cfg = write_config(&dir, "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"/nonexistent/pendulum.npz\"\n");
     let run = dir.join("run");
     expect_error(
         &[
@@ -148,14 +140,12 @@ fn demos_of_the_wrong_dimensions() {
     // CartPole demos given as the expert (Pendulum) demonstrations.
     let dir = scratch("wrong-demos");
     let demos = format!("{}/../demos/cartpole.npz", env!("CARGO_MANIFEST_DIR"));
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
+    let cfg = write_config(
+        &dir,
+        &format!(
             "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"{demos}\"\n"
         ),
-    )
-    .unwrap();
+    );
     let run = dir.join("run");
     expect_error(
         &[
@@ -185,15 +175,13 @@ fn damaged_demos_file() {
     bytes[data..data + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     std::fs::write(&npz, bytes).unwrap();
     std::fs::copy(format!("{src}.json"), dir.join("p.json")).unwrap();
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
+    let cfg = write_config(
+        &dir,
+        &format!(
             "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\n[demos]\nexpert = \"{}\"\n",
             npz.display()
         ),
-    )
-    .unwrap();
+    );
     let run = dir.join("run");
     expect_error(
         &[
@@ -210,7 +198,6 @@ fn damaged_demos_file() {
 #[test]
 fn out_of_range_config_value() {
     let dir = scratch("out-of-range");
-    let cfg = dir.join("c.toml");
-    std::fs::write(&cfg, "task = \"cartpole\"\n[trpo]\ngamma = 1.5\n").unwrap();
+    let cfg = write_config(&dir, "task = \"cartpole\"\n[trpo]\ngamma = 1.5\n");
     expect_error(&["train", "--config", cfg.to_str().unwrap()], "trpo.gamma");
 }

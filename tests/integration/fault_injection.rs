@@ -2,11 +2,10 @@
 //! Every run must finish, every checkpoint must stay readable, no kill may lose more than one
 //! checkpoint interval of progress, and CartPole TRPO must still end solved.
 
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dail_common::checkpoint::Checkpoint;
-use dail_tests::{dail_bin, read_json, scratch, wait_child};
+use dail_tests::{read_json, scratch, spawn_dail, wait_child, write_config};
 
 /// Pids of live processes whose command line contains `needle`.
 fn pids_with(needle: &str) -> Vec<i32> {
@@ -35,27 +34,16 @@ struct Outcome {
 fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usize) -> Outcome {
     let dir = scratch(name);
     let run = dir.join("run");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
+    let cfg = write_config(&dir, &format!(
             "task = \"cartpole\"\nactors = 2\nseed = {seed}\n[run]\ntotal_env_steps = 40960\ntarget_return = 1000.0\neval_every_steps = 0\ncheckpoint_every_updates = 2\nkeep_checkpoints = 3\n[supervision]\nlearner_restarts = 50\nactor_restarts = 50\nbackoff_ms = 50\n"
-        ),
-    )
-    .unwrap();
-    let mut child = Command::new(dail_bin())
-        .args([
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        ));
+    let mut child = spawn_dail(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+    ]);
     let run_s = run.display().to_string();
     let (mut lk, mut ak) = (0, 0);
     let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;

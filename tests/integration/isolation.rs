@@ -5,17 +5,12 @@ use std::os::unix::fs::PermissionsExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dail_tests::{dail_bin, read_json, scratch};
+use dail_tests::{dail_bin, read_json, scratch, write_config};
 
 #[test]
 fn concurrent_runs_do_not_cross_and_resources_are_owner_only() {
     let dir = scratch("isolation");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 16384\ntarget_return = 1000.0\neval_every_steps = 0\n",
-    )
-    .unwrap();
+    let cfg = write_config(&dir, "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 16384\ntarget_return = 1000.0\neval_every_steps = 0\n");
     let runs: Vec<_> = (0..2).map(|i| dir.join(format!("run{i}"))).collect();
     let mut children: Vec<_> = runs
         .iter()

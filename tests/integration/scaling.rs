@@ -1,10 +1,9 @@
 //! Live scaling: actors join and leave a running training (2 → 4 → 1) and the learner adapts
 //! without restarting.
 
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dail_tests::{dail_bin, read_json, run_dail, scratch, show, wait_child};
+use dail_tests::{read_json, run_dail, scratch, show, spawn_dail, wait_child, write_config};
 
 fn live_actors(metrics: &str) -> Vec<u64> {
     metrics
@@ -29,25 +28,14 @@ fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
 fn scale_two_to_four_to_one_while_training() {
     let dir = scratch("scaling");
     let run = dir.join("run");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 40960\ntarget_return = 1000.0\neval_every_steps = 0\n[trpo]\nbatch_steps = 512\n",
-    )
-    .unwrap();
-    let mut child = Command::new(dail_bin())
-        .args([
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let cfg = write_config(&dir, "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 40960\ntarget_return = 1000.0\neval_every_steps = 0\n[trpo]\nbatch_steps = 512\n");
+    let mut child = spawn_dail(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+    ]);
     let metrics = run.join("metrics.jsonl");
     let read = || std::fs::read_to_string(&metrics).unwrap_or_default();
     wait_until("3 updates with 2 actors", || {

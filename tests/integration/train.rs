@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, scratch, show};
+use dail_tests::{read_json, run_dail, scratch, show, write_config};
 
 /// TRPO on CartPole-v1 with two actor processes reaches the 475 threshold, `dail eval`
 /// re-evaluates the saved policy, and every run file is there.
@@ -94,12 +94,7 @@ fn trpo_cartpole_two_actors_reaches_threshold() {
 #[test]
 fn stale_policy_fragments_are_dropped() {
     let dir = scratch("train-stale");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"cartpole\"\nactors = 2\n[actor]\nwait_for_weights = false\nfragment_steps = 32\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\n",
-    )
-    .unwrap();
+    let cfg = write_config(&dir, "task = \"cartpole\"\nactors = 2\n[actor]\nwait_for_weights = false\nfragment_steps = 32\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\n");
     let run = dir.join("run");
     let out = run_dail(
         &[
@@ -140,14 +135,9 @@ fn dail_gan_short_run_through_real_processes() {
         std::path::Path::new(&demos).is_file(),
         "{demos} missing: it is committed; regenerate with `dail demos --env pendulum --out demos/pendulum.npz`"
     );
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
+    let cfg = write_config(&dir, &format!(
             "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\nactors = 2\n[run]\ntotal_env_steps = 6144\n[demos]\nexpert = \"{demos}\"\n"
-        ),
-    )
-    .unwrap();
+        ));
     let run = dir.join("run");
     let out = run_dail(
         &[
@@ -199,12 +189,7 @@ fn baselines_and_controls_run() {
         ("const-reward", "[run]\ntotal_env_steps = 2048\n"),
     ] {
         let dir = scratch(&format!("baseline-{algo}"));
-        let cfg = dir.join("c.toml");
-        std::fs::write(
-            &cfg,
-            format!("task = \"acrobot-cartpole\"\nalgo = \"{algo}\"\nactors = 1\n{extra}[demos]\nexpert = \"{root}/demos/acrobot.npz\"\nlearner = \"{root}/demos/cartpole.npz\"\n"),
-        )
-        .unwrap();
+        let cfg = write_config(&dir, &format!("task = \"acrobot-cartpole\"\nalgo = \"{algo}\"\nactors = 1\n{extra}[demos]\nexpert = \"{root}/demos/acrobot.npz\"\nlearner = \"{root}/demos/cartpole.npz\"\n"));
         let run = dir.join("run");
         let out = run_dail(
             &[
@@ -274,12 +259,7 @@ fn serial_mode_is_deterministic() {
 fn resume_with_a_different_actor_count() {
     let dir = scratch("resume");
     let run = dir.join("run");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\ntarget_return = 1000.0\ncheckpoint_every_updates = 2\n",
-    )
-    .unwrap();
+    let cfg = write_config(&dir, "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\ntarget_return = 1000.0\ncheckpoint_every_updates = 2\n");
     let out = run_dail(
         &[
             "train",
@@ -357,12 +337,7 @@ fn resume_without_checkpoint_is_refused() {
 #[test]
 fn serial_resume_is_bit_exact() {
     let dir = scratch("serial-resume");
-    let cfg = dir.join("c.toml");
-    std::fs::write(
-        &cfg,
-        "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\ncheckpoint_every_updates = 4\nkeep_checkpoints = 0\n[trpo]\nbatch_steps = 1024\n",
-    )
-    .unwrap();
+    let cfg = write_config(&dir, "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\ncheckpoint_every_updates = 4\nkeep_checkpoints = 0\n[trpo]\nbatch_steps = 1024\n");
     let full = dir.join("full");
     let out = run_dail(
         &[
