@@ -615,8 +615,8 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
     }
 }
 
-/// toml errors span several lines (with a source excerpt); keep the message on one line.
-fn one_line(s: &str) -> String {
+/// TOML errors span several lines (with a source excerpt); this keeps the message on one line.
+pub fn one_line(s: &str) -> String {
     s.lines()
         .map(str::trim)
         .filter(|l| !l.is_empty() && !l.starts_with('|') && !l.chars().all(|c| c == '^'))

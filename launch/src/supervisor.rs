@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use dail_common::config::Config;
+use dail_common::config::{one_line, Config};
 use dail_learner::learner::CHECKPOINT_DIR;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
@@ -103,14 +103,6 @@ fn resolve_demo_paths(cfg: &mut Config) -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn one_line(s: &str) -> String {
-    s.lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect::<Vec<_>>()
-        .join(" ")
 }
 
 /// A child process with its stderr forwarded line by line under a prefix.

@@ -208,16 +208,15 @@ impl Trpo {
         };
         let damping = cfg.cg_damping as f32;
         let policy = &self.policy;
-        let fvp = |v: &[f32]| {
-            let mut f = policy.fisher_vector_product(&fvp_obs, m, v);
-            f.iter_mut().zip(v).for_each(|(f, v)| *f += damping * v);
-            f
-        };
-        let (x, resid) = conjugate_gradient(fvp, &g, cfg.cg_iters);
+        let (x, resid) = conjugate_gradient(
+            |v| damped_fvp(policy, &fvp_obs, m, v, damping),
+            &g,
+            cfg.cg_iters,
+        );
         stats.cg_residual = resid;
 
         // 6. Scale to the trust region and line-search.
-        let fx = fvp_full(&self.policy, &fvp_obs, m, &x, damping);
+        let fx = damped_fvp(&self.policy, &fvp_obs, m, &x, damping);
         let shs = 0.5 * f64::from(dot(&x, &fx));
         let theta_old = self.policy.params();
         if shs.is_finite() && shs > 0.0 {
@@ -233,8 +232,7 @@ impl Trpo {
                     .collect();
                 candidate.set_params(&theta).expect("same shape");
                 let kl = candidate.kl_from(&old_out, &old_log_std, &obs, n);
-                let (l_new, _) =
-                    surrogate_value(&candidate, &obs, &batch.actions, &adv, &old_logp, n);
+                let l_new = surrogate_value(&candidate, &obs, &batch.actions, &adv, &old_logp, n);
                 if kl.is_finite() && kl <= cfg.max_kl && l_new > l_old {
                     self.policy = candidate;
                     stats.kl = kl;
@@ -277,12 +275,14 @@ impl Trpo {
     }
 }
 
-fn fvp_full(policy: &Policy, obs: &[f32], m: usize, v: &[f32], damping: f32) -> Vec<f32> {
+/// (F + δI)·v on `m` observations.
+fn damped_fvp(policy: &Policy, obs: &[f32], m: usize, v: &[f32], damping: f32) -> Vec<f32> {
     let mut f = policy.fisher_vector_product(obs, m, v);
     f.iter_mut().zip(v).for_each(|(f, v)| *f += damping * v);
     f
 }
 
+/// The surrogate L(θ) alone (no gradient), for the line search.
 fn surrogate_value(
     p: &Policy,
     obs: &[f32],
@@ -290,7 +290,7 @@ fn surrogate_value(
     adv: &[f32],
     old_logp: &[f32],
     n: usize,
-) -> (f64, ()) {
+) -> f64 {
     let logp = p.log_prob(obs, actions, n);
     let s: f64 = logp
         .iter()
@@ -298,7 +298,7 @@ fn surrogate_value(
         .zip(adv)
         .map(|((l, o), a)| f64::from((l - o).exp() * a))
         .sum();
-    (s / n as f64, ())
+    s / n as f64
 }
 
 fn mse(pred: &[f32], target: &[f32]) -> f64 {
