@@ -417,14 +417,14 @@ impl Config {
     }
 
     /// The defaults for `task` and `algo`: imitation algorithms and the controls train for a
-    /// fixed budget of 100k env steps and never stop early on the environment's return (that
+    /// fixed budget of 200k env steps and never stop early on the environment's return (that
     /// would select them by the reward they must not see); `trpo` stops at the solved threshold.
     pub fn for_task_algo(task: &str, algo: &str) -> Result<Self, CommonError> {
         let mut c = Self::for_task(task)?;
         c.algo = algo.to_string();
         if algo != "trpo" {
             c.run.target_return = None;
-            c.run.total_env_steps = 100_000;
+            c.run.total_env_steps = 200_000;
         }
         Ok(c)
     }

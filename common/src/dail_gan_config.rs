@@ -42,6 +42,12 @@ pub struct DailGanConfig {
     pub reward: RewardForm,
     /// Divide rewards by the batch's root mean square (not centred, so signs survive).
     pub normalize_reward: bool,
+    /// What a terminated episode is worth after its last step: `none` (nothing, the usual
+    /// cut) or `absorbing` (the episode stays in an absorbing state that keeps paying the
+    /// last row's reward, so that row's reward becomes `r / (1 − γ)`). `absorbing` makes the
+    /// policy's objective invariant to adding a constant to every reward: surviving is then
+    /// neither paid (positive rewards) nor punished (negative rewards) by itself.
+    pub terminal_reward: TerminalReward,
     /// D minibatch steps per `DailGan::train` call.
     pub d_steps: usize,
     /// F/G minibatch steps per `DailGan::train` call (interleaved with D's, F/G first).
@@ -74,6 +80,7 @@ impl Default for DailGanConfig {
             feature_objective: FeatureObjective::Adversarial,
             reward: RewardForm::NegLogD,
             normalize_reward: false,
+            terminal_reward: TerminalReward::None,
             d_steps: 2,
             fg_steps: 2,
             minibatch: 256,
@@ -89,10 +96,15 @@ impl DailGanConfig {
     /// flag (it would give the label away), only rollout features in the GAN term. The reward is
     /// the discriminator logit `log D' − log(1 − D')` (`sign_neutral`), as the `imitation`
     /// library's GAIL: a strictly positive `−log D` pays for surviving and made GAIL stall at
-    /// Acrobot's time limit on 3 of 5 seeds.
+    /// Acrobot's time limit on 3 of 5 seeds. Terminations are absorbing
+    /// ([`TerminalReward::Absorbing`], as in DAC, Kostrikov et al. 2019), so the logit's sign
+    /// pays neither for surviving nor for ending early, and D takes 10 steps per update (with
+    /// 2 it was still near chance after 100k env steps).
     pub fn gail() -> Self {
         Self {
             reward: RewardForm::SignNeutral,
+            terminal_reward: TerminalReward::Absorbing,
+            d_steps: 10,
             lambda: 0.0,
             domain_flag: false,
             input_mode: InputMode::Shared,
@@ -236,6 +248,17 @@ pub enum FeatureObjective {
     /// § 4.3's prose: F minimises D's cross-entropy on expert vs rollout rows plus `λ·L_F`
     /// (domain-specific and domain-shared features); G minimises `λ·L_F` only.
     Cooperative,
+}
+
+/// What a terminated learner episode earns after its last step (see
+/// [`DailGanConfig::terminal_reward`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalReward {
+    /// Nothing: the return ends with the episode.
+    None,
+    /// An absorbing state repeating the last row's reward forever: that row earns `r / (1 − γ)`.
+    Absorbing,
 }
 
 /// Form of the reward for learner rows; `z` is D's logit of `P(learner | f)`.

@@ -244,7 +244,7 @@ pub struct ReportArgs {
     /// Tasks (default: pendulum-acrobot pendulum-cartpole acrobot-cartpole acrobot-pendulum).
     #[arg(long, num_args = 1..)]
     pub tasks: Vec<String>,
-    /// Methods (default: all: trpo dail-gan dail-gan-neutral dail-gan-coop gail bc const+1 const-1 random).
+    /// Methods (default: all: trpo dail-gan dail-gan-neutral dail-gan-coop dail-gan-coop-abs gail bc const+1 const-1 random).
     #[arg(long, num_args = 1..)]
     pub methods: Vec<String>,
     /// Seeds.

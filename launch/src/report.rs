@@ -23,7 +23,7 @@ pub struct Method {
 }
 
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 9] = [
+pub const METHODS: [Method; 10] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -42,7 +42,12 @@ pub const METHODS: [Method; 9] = [
     Method {
         label: "dail-gan-coop",
         algo: "dail-gan",
-        toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\n",
+        toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\n",
+    },
+    Method {
+        label: "dail-gan-coop-abs",
+        algo: "dail-gan",
+        toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\nterminal_reward = \"absorbing\"\n",
     },
     Method {
         label: "gail",

@@ -17,6 +17,7 @@ use std::path::Path;
 
 use dail_actor::env::{ActionSpace, EnvSpec};
 use dail_common::config::Config;
+use dail_common::dail_gan_config::TerminalReward;
 use dail_common::demos::{DemoExpectation, Demos};
 use rand::Rng;
 use serde_json::{json, Map, Value};
@@ -105,6 +106,8 @@ pub enum Algo {
         gan: Box<DailGan>,
         /// Expert-domain demonstrations.
         expert: DemoRows,
+        /// TRPO's discount, for `terminal_reward = absorbing`.
+        gamma: f64,
     },
     /// Same-domain GAIL from learner-domain demonstrations.
     Gail {
@@ -112,6 +115,8 @@ pub enum Algo {
         gan: Box<DailGan>,
         /// Learner-domain demonstrations.
         expert: DemoRows,
+        /// TRPO's discount, for `terminal_reward = absorbing`.
+        gamma: f64,
     },
     /// Behavioural cloning (offline).
     Bc,
@@ -139,6 +144,7 @@ impl Algo {
                 Algo::DailGan {
                     gan: Box::new(gan),
                     expert: rows,
+                    gamma: cfg.trpo.gamma,
                 }
             }
             "gail" => {
@@ -147,6 +153,7 @@ impl Algo {
                 Algo::Gail {
                     gan: Box::new(gan),
                     expert: rows,
+                    gamma: cfg.trpo.gamma,
                 }
             }
             other => unreachable!("validated algo {other}"),
@@ -181,7 +188,12 @@ impl Algo {
         let rewards = match self {
             Algo::Trpo => batch.env_rewards.clone(),
             Algo::ConstReward(v) => vec![*v; n],
-            Algo::DailGan { gan, expert } | Algo::Gail { gan, expert } => {
+            Algo::DailGan { gan, expert, gamma }
+            | Algo::Gail {
+                gan,
+                expert,
+                gamma,
+            } => {
                 let learner = Transitions {
                     obs: &batch.obs,
                     actions: &batch.actions,
@@ -197,8 +209,11 @@ impl Algo {
                 m.insert("gan/d_learner".into(), json!(s.d_learner));
                 m.insert("gan/d_generated".into(), json!(s.d_generated));
                 m.insert("gan/pair_step_gap".into(), json!(s.pair_step_gap));
-                let r = gan.reward(&learner);
+                let mut r = gan.reward(&learner);
                 let neutral = gan.reward_sign_neutral(&learner);
+                if gan.config().terminal_reward == TerminalReward::Absorbing {
+                    absorb_terminals(&mut r, &batch.terminated, *gamma);
+                }
                 m.insert("charts/reward_mean".into(), json!(mean(&r)));
                 m.insert(
                     "charts/reward_sign_neutral_mean".into(),
@@ -209,6 +224,19 @@ impl Algo {
             Algo::Bc | Algo::Random => vec![0.0; n],
         };
         (rewards, m)
+    }
+}
+
+/// `terminal_reward = absorbing`: a terminated row is followed by an absorbing state that
+/// repeats its reward forever, so it earns `r + γ r + γ² r + … = r / (1 − γ)`. Adding a
+/// constant `c` to every reward then adds `c / (1 − γ)` to the value of every state, whether
+/// the episode goes on or ends, so the episode's length is neither paid nor punished.
+pub fn absorb_terminals(rewards: &mut [f32], terminated: &[bool], gamma: f64) {
+    let scale = (1.0 / (1.0 - gamma)) as f32;
+    for (r, &term) in rewards.iter_mut().zip(terminated) {
+        if term {
+            *r *= scale;
+        }
     }
 }
 
@@ -290,6 +318,34 @@ mod tests {
         let (_, p1) = run("trpo", false);
         let (_, p2) = run("trpo", true);
         assert_ne!(p1, p2);
+    }
+
+    /// With an absorbing terminal state, a constant added to every reward changes the
+    /// discounted return of a terminated episode exactly as it changes an endless one's.
+    #[test]
+    fn absorbing_terminals_make_returns_shift_invariant() {
+        let gamma = 0.99;
+        let ret = |r: &[f32]| -> f64 {
+            r.iter()
+                .rev()
+                .fold(0.0, |acc, &x| f64::from(x) + gamma * acc)
+        };
+        let base = [0.5f32, -0.2, 0.3, 1.0];
+        let term = [false, false, false, true];
+        let c = 3.0f32;
+        let mut a = base;
+        absorb_terminals(&mut a, &term, gamma);
+        let mut b = base.map(|x| x + c);
+        absorb_terminals(&mut b, &term, gamma);
+        // A never-ending episode gains c / (1 − γ); so must the terminated one.
+        let gain = ret(&b) - ret(&a);
+        assert!((gain - f64::from(c) / (1.0 - gamma)).abs() < 1e-3, "{gain}");
+        // Without the absorbing state the gain depends on the length (here 4 steps).
+        let short = ret(&base.map(|x| x + c)) - ret(&base);
+        assert!(short < 4.0 * f64::from(c), "{short}");
+        // Rows that did not terminate are untouched.
+        assert_eq!(&a[..3], &base[..3]);
+        assert!((a[3] - 100.0).abs() < 1e-3);
     }
 
     #[test]
