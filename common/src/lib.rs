@@ -2,6 +2,7 @@
 //!
 //! - [`checkpoint`]: learner checkpoints (safetensors + JSON metadata, one checksum, atomic);
 //! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
+//! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
@@ -10,6 +11,7 @@
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
 pub mod checkpoint;
 pub mod config;
+pub mod config_doc;
 pub mod dail_gan_config;
 pub mod demos;
 pub mod error;
