@@ -28,7 +28,9 @@ use crate::algo::{Algo, DemoRows};
 use crate::bc;
 use crate::error::LearnerError;
 use crate::rollout::Batch;
-use crate::run_files::{write_json, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE};
+use crate::run_files::{
+    write_json, write_metrics_csv, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE,
+};
 use crate::trpo::{Trpo, TrpoStats};
 use dail_common::checkpoint::{newest_valid, Checkpoint, Tensor};
 
@@ -522,7 +524,9 @@ impl<S: Service> Learner<S> {
             rec["charts/eval_return_std"] = json!(r.std);
         }
         self.metrics.write(&rec)?;
-        tracing::info!(
+        // The user-facing progress (bar or periodic lines) is drawn by `dail train` from
+        // metrics.jsonl; this per-update line is for `RUST_LOG=debug`.
+        tracing::debug!(
             "update {:>4} | steps {:>8} | return {:>8} | eval {:>8} | kl {:.4} | {:>7.0} steps/s",
             self.counters.updates,
             self.counters.env_steps_trained,
@@ -603,6 +607,7 @@ impl<S: Service> Learner<S> {
             .write(&dir, self.cfg.run.keep_checkpoints)
             .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
         tracing::debug!(path = %path.display(), "checkpoint written");
+        write_metrics_csv(&self.run_dir)?;
         Ok(path)
     }
 
@@ -756,6 +761,7 @@ impl<S: Service> Learner<S> {
         if !self.algo.is_offline() {
             self.write_checkpoint()?;
         }
+        write_metrics_csv(&self.run_dir)?;
         let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
         write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
         let eval = self.evaluate(

@@ -1,5 +1,5 @@
-//! Files of a run directory: `config.toml`, `metrics.jsonl`, `final_policy.json`,
-//! `summary.json`.
+//! Files of a run directory: `config.toml`, `metrics.jsonl` (and its table `metrics.csv`),
+//! `final_policy.json`, `summary.json`.
 
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
@@ -15,6 +15,16 @@ use crate::error::LearnerError;
 pub const CONFIG_FILE: &str = "config.toml";
 /// Name of the metrics log.
 pub const METRICS_FILE: &str = "metrics.jsonl";
+/// Name of the metrics table (written from `metrics.jsonl`).
+pub const METRICS_CSV: &str = "metrics.csv";
+/// Columns that index a metrics record (not namespaced); the CSV puts them first.
+pub const INDEX_COLUMNS: [&str; 5] = [
+    "update",
+    "policy_version",
+    "env_steps",
+    "env_steps_trained",
+    "wall_s",
+];
 /// Name of the final policy.
 pub const POLICY_FILE: &str = "final_policy.json";
 /// Name of the summary.
@@ -49,6 +59,60 @@ impl MetricsLog {
             .write_all(b"\n")
             .and_then(|_| self.out.flush())
             .map_err(|e| LearnerError::io(&self.path, e))
+    }
+}
+
+/// Writes `dir/metrics.csv` from `dir/metrics.jsonl`: one row per record, in order; the header
+/// is [`INDEX_COLUMNS`] then every other key any record has, sorted (a key a record lacks is an
+/// empty cell). Written whole and atomically, so the header always covers every row even when
+/// keys appear late (the first evaluation, say). A torn last line (a learner killed mid-write)
+/// is skipped. Returns the number of rows.
+pub fn write_metrics_csv(dir: &Path) -> Result<usize, LearnerError> {
+    let src = dir.join(METRICS_FILE);
+    let text = match std::fs::read_to_string(&src) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(LearnerError::io(&src, e)),
+    };
+    let records: Vec<serde_json::Map<String, serde_json::Value>> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let mut rest = std::collections::BTreeSet::new();
+    for r in &records {
+        rest.extend(r.keys().filter(|k| !INDEX_COLUMNS.contains(&k.as_str())));
+    }
+    let columns: Vec<&str> = INDEX_COLUMNS
+        .iter()
+        .copied()
+        .chain(rest.iter().map(|k| k.as_str()))
+        .collect();
+    let mut out = columns.join(",") + "\n";
+    for r in &records {
+        let cells: Vec<String> = columns
+            .iter()
+            .map(|c| match r.get(*c) {
+                None | Some(serde_json::Value::Null) => String::new(),
+                Some(serde_json::Value::String(s)) => csv_quote(s),
+                Some(v) => csv_quote(&v.to_string()),
+            })
+            .collect();
+        out.push_str(&cells.join(","));
+        out.push('\n');
+    }
+    let path = dir.join(METRICS_CSV);
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(&tmp, out).map_err(|e| LearnerError::io(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| LearnerError::io(&path, e))?;
+    Ok(records.len())
+}
+
+/// A CSV cell (RFC 4180 quoting when needed).
+fn csv_quote(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
     }
 }
 
@@ -125,4 +189,40 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), LearnerErr
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, LearnerError> {
     let text = std::fs::read_to_string(path).map_err(|e| LearnerError::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| LearnerError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_header_is_the_union_of_keys_with_index_columns_first() {
+        let dir = std::env::temp_dir().join(format!("dail-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut log = MetricsLog::open(&dir).unwrap();
+        log.write(&serde_json::json!({"update": 1, "env_steps": 10, "losses/value": 0.5}))
+            .unwrap();
+        log.write(
+            &serde_json::json!({"update": 2, "env_steps": 20, "losses/value": 0.25,
+            "charts/eval_return": 9.5, "note": "a,b"}),
+        )
+        .unwrap();
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(dir.join(METRICS_FILE))
+            .and_then(|mut f| f.write_all(b"{\"update\": 3, \"env_st"))
+            .unwrap();
+        assert_eq!(write_metrics_csv(&dir).unwrap(), 2);
+        let csv = std::fs::read_to_string(dir.join(METRICS_CSV)).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "update,policy_version,env_steps,env_steps_trained,wall_s,charts/eval_return,losses/value,note",
+                "1,,10,,,,0.5,",
+                "2,,20,,,9.5,0.25,\"a,b\"",
+            ]
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
