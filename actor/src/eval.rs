@@ -89,6 +89,42 @@ pub fn evaluate(
     })
 }
 
+/// One episode step by step: the observation each action was taken on, and the action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// Observation at each step (before the action).
+    pub observations: Vec<Vec<f32>>,
+    /// Action taken at each step (a discrete action is its index).
+    pub actions: Vec<Vec<f32>>,
+    /// The episode's return.
+    pub episode_return: f64,
+}
+
+/// The first episode [`evaluate`] with the same `seed` runs, recorded step by step
+/// (`dail plot --trace`).
+pub fn trace(
+    policy: &Policy,
+    norm: &ObsNormalizer,
+    env_id: &str,
+    seed: u64,
+) -> Result<Trace, ActorError> {
+    let mut nobs = vec![0.0f32; policy.obs_dim()];
+    let mut logp = [0.0f32];
+    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+    let (mut observations, mut actions) = (vec![], vec![]);
+    let r = run_episodes(env_id, 1, seed, |obs, action| {
+        norm.apply(obs, &mut nobs);
+        policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+        observations.push(obs.to_vec());
+        actions.push(action.to_vec());
+    })?;
+    Ok(Trace {
+        observations,
+        actions,
+        episode_return: r.mean,
+    })
+}
+
 /// Runs `episodes` episodes of `env_id` with uniformly random actions (the random-policy
 /// control), from the same evaluation starts as [`evaluate`].
 pub fn evaluate_random(env_id: &str, episodes: usize, seed: u64) -> Result<EvalResult, ActorError> {
@@ -103,4 +139,26 @@ pub fn evaluate_random(env_id: &str, episodes: usize, seed: u64) -> Result<EvalR
             }
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn trace_is_the_first_evaluation_episode() {
+        let cfg = dail_common::config::Config::for_task("pendulum").unwrap();
+        let spec = crate::env::env_spec("Pendulum-v1").unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let policy = crate::policy_for(&cfg, &spec, &mut rng);
+        let norm = ObsNormalizer::identity(spec.obs_dim);
+        let t = trace(&policy, &norm, "Pendulum-v1", 7).unwrap();
+        let e = evaluate(&policy, &norm, "Pendulum-v1", 1, 7).unwrap();
+        assert_eq!(t.episode_return, e.mean);
+        assert_eq!(t.observations.len(), e.lengths[0]);
+        assert_eq!(t.actions.len(), e.lengths[0]);
+        assert_eq!(t.observations[0].len(), 3);
+        assert_eq!(t.actions[0].len(), 1);
+    }
 }
