@@ -275,7 +275,7 @@ pub fn documented_toml(cfg: &Config, header: &str) -> Result<String, String> {
     let t = v.as_table().ok_or("config is not a table")?;
     let mut out = String::new();
     for l in header.lines() {
-        let _ = writeln!(out, "{}", format!("# {l}").trim_end());
+        comment(&mut out, l, "");
     }
     if !header.is_empty() {
         let _ = writeln!(out);

@@ -18,19 +18,53 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Train: start one learner process and N actor processes.
+    ///
+    /// Shows a progress bar on a terminal (update, env steps, steps/s, last evaluation, ETA) and
+    /// one plain line every 10 s otherwise; `--quiet` shows neither. The run directory gets
+    /// config.toml, metrics.jsonl, metrics.csv, checkpoints/, final_policy.json, summary.json;
+    /// the summary is printed as JSON on stdout at the end.
     #[command(
-        after_help = "Examples:\n  dail train --task cartpole --algo trpo --actors 2 --seed 0 --out runs/cp0\n  dail train --config configs/cartpole.toml --out runs/cp1"
+        after_help = "Examples:\n  dail train --task cartpole --algo trpo --actors 2 --seed 0 --out runs/cp0\n  dail train --config configs/pendulum-cartpole.toml --out runs/pc0\n  dail train --task acrobot --total-steps 20000 --serial --quiet --out runs/ac0\n  dail train --config configs/cartpole.toml --seed 3 --dry-run    # print the resolved config"
     )]
     Train(TrainArgs),
     /// Continue a run from its newest valid checkpoint, with the same or another actor count.
-    #[command(after_help = "Example:\n  dail resume --run runs/cp0 --actors 4")]
+    #[command(
+        after_help = "Examples:\n  dail resume --run runs/cp0 --actors 4\n  dail resume --run runs/cp0 --total-steps 400000   # train longer than planned"
+    )]
     Resume(ResumeArgs),
     /// Change the number of actors of a running training (they join or leave; no restart).
     #[command(after_help = "Example:\n  dail scale --run runs/cp0 --actors 4")]
     Scale(ScaleArgs),
-    /// Re-evaluate a saved run with deterministic actions.
-    #[command(after_help = "Example:\n  dail eval --run runs/cp0 --episodes 100 --json")]
+    /// Re-evaluate a saved run with deterministic actions; writes eval.md and eval.json into
+    /// the run directory.
+    #[command(
+        after_help = "Examples:\n  dail eval --run runs/cp0\n  dail eval --run runs/cp0 --episodes 100 --json"
+    )]
     Eval(EvalArgs),
+    /// Plot learning curves of runs, or one run's behaviour beside its expert demonstration.
+    ///
+    /// Learning curves (a 1280×480 PNG): the evaluation return (left) and the training episodes'
+    /// return (right) against trained env steps. Runs whose configs differ only in seed (and
+    /// actor count, transport, supervision) form one group: its mean is drawn as a line and its
+    /// min–max across seeds as a band; a run that stopped because it reached its target keeps
+    /// its last value.
+    ///
+    /// `--trace` (a 1280×800 PNG, one run): the states and actions over time of the first expert
+    /// demonstration (left) and of one deterministic episode of the run's final policy in the
+    /// learner domain (right), as Figures 4–6 of the paper.
+    #[command(
+        after_help = "Examples:\n  dail plot --run runs/cp0                                  # -> runs/cp0/learning_curve.png\n  dail plot --run runs/pc-s0 runs/pc-s1 runs/pc-s2 --out pc.png   # seeds: mean and band\n  dail plot --run runs/pc-s0 --trace                        # -> runs/pc-s0/trace.png"
+    )]
+    Plot(PlotArgs),
+    /// Print the full default config of a task, every key with its documentation.
+    ///
+    /// The defaults are the task's (and algorithm's) defaults of this build; `dail train
+    /// --config FILE` loads the output as it is or edited. `configs/` holds one file per task,
+    /// written by `dail config --all configs` (scripts/gen_configs.sh).
+    #[command(
+        after_help = "Examples:\n  dail config --task pendulum-cartpole > my.toml        # edit, then: dail train --config my.toml\n  dail config --task cartpole --algo gail\n  dail config --all configs                            # one file per task (scripts/gen_configs.sh)"
+    )]
+    Config(ConfigArgs),
     /// Collect expert demonstrations (successful episodes only) from a trained or new expert.
     #[command(
         after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz"
@@ -42,6 +76,9 @@ pub enum Command {
     )]
     Report(ReportArgs),
     /// Environment tools.
+    #[command(
+        after_help = "Example:\n  dail env replay --env CartPole-v1 --init-state '[0,0,0.01,0]' --actions acts.txt"
+    )]
     Env {
         /// What to do with an environment.
         #[command(subcommand)]
@@ -74,10 +111,11 @@ pub enum EnvCommand {
 /// Arguments of `dail train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task: cartpole, acrobot or pendulum.
+    /// Task: cartpole, acrobot, pendulum (single domain) or EXPERT-LEARNER: pendulum-acrobot,
+    /// pendulum-cartpole, acrobot-cartpole, acrobot-pendulum.
     #[arg(long)]
     pub task: Option<String>,
-    /// Algorithm: trpo.
+    /// Algorithm: trpo, dail-gan, gail, bc, const-reward, random.
     #[arg(long)]
     pub algo: Option<String>,
     /// Number of actor processes.
@@ -98,6 +136,43 @@ pub struct TrainArgs {
     /// Run learner and actors in this one process on a fixed schedule (deterministic).
     #[arg(long)]
     pub serial: bool,
+    /// No progress bar or progress lines, no banner; only warnings and errors on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Print the resolved config (task defaults, then the file, then the flags) and exit.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+/// Arguments of `dail plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// Run directories written by `dail train` (several: seeds and methods side by side).
+    #[arg(long, num_args = 1.., required = true)]
+    pub run: Vec<PathBuf>,
+    /// Output PNG (default with one run: RUN/learning_curve.png, or RUN/trace.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Plot one run's behaviour (states and actions over time) beside its expert demonstration.
+    #[arg(long)]
+    pub trace: bool,
+    /// `--trace`: the expert demonstrations to show (default: the run's `demos.expert`).
+    #[arg(long, requires = "trace")]
+    pub demos: Option<PathBuf>,
+}
+
+/// Arguments of `dail config`.
+#[derive(Debug, Args)]
+pub struct ConfigArgs {
+    /// Task (see `dail train --help`); default cartpole.
+    #[arg(long, conflicts_with = "all")]
+    pub task: Option<String>,
+    /// Algorithm (default: trpo for a single-domain task, dail-gan for a cross-domain one).
+    #[arg(long, conflicts_with = "all")]
+    pub algo: Option<String>,
+    /// Write DIR/TASK.toml for every task of this build instead of printing one.
+    #[arg(long, value_name = "DIR")]
+    pub all: Option<PathBuf>,
 }
 
 /// Arguments of `dail eval`.
@@ -154,6 +229,9 @@ pub struct ResumeArgs {
     /// Resume a `--serial` run in this one process (bit-identical to an uninterrupted run).
     #[arg(long)]
     pub serial: bool,
+    /// No progress bar or progress lines, no banner; only warnings and errors on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
 /// Arguments of the internal learner role.

@@ -3,6 +3,9 @@
 
 mod bench;
 mod cli;
+mod configs;
+mod plot;
+mod progress;
 mod report;
 mod roles;
 mod serial;
@@ -35,12 +38,19 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    init_logging();
+    let quiet = match &cli.command {
+        Command::Train(a) => a.quiet,
+        Command::Resume(a) => a.quiet,
+        _ => false,
+    };
+    init_logging(quiet);
     let result = match cli.command {
         Command::Train(a) => supervisor::train(a),
         Command::Resume(a) => supervisor::resume(a),
         Command::Scale(a) => supervisor::scale(a),
         Command::Eval(a) => roles::eval(a),
+        Command::Plot(a) => plot::plot(a),
+        Command::Config(a) => configs::config(a),
         Command::Demos(a) => roles::demos(a),
         Command::Report(a) => report::report(a),
         Command::Env {
@@ -61,15 +71,56 @@ fn main() -> ExitCode {
     }
 }
 
-fn init_logging() {
+/// Logging through `tracing`, filtered by `RUST_LOG` (default `info`, `warn` with `--quiet`),
+/// printed above the progress bar when one is drawn; colours only on a terminal.
+///
+/// iceoryx2 logs through its own logger: it is kept to errors (which also silences its
+/// "No config file was loaded" warning: the defaults are what `dail` wants, every service
+/// setting it needs is set by `transport::open_services`), unless `RUST_LOG` names it, as in
+/// `RUST_LOG=info,iceoryx2=debug`.
+fn init_logging(quiet: bool) {
+    use std::io::IsTerminal;
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let default = if quiet { "warn" } else { "info" };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
+        .with_writer(progress::Stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .without_time()
         .try_init();
-    // iceoryx2 logs through its own logger; keep it to real problems.
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    iceoryx2::prelude::set_log_level(iceoryx2_level(std::env::var("RUST_LOG").ok().as_deref()));
+}
+
+/// iceoryx2's log level: the last `iceoryx2=LEVEL` directive of `RUST_LOG`, else errors only.
+fn iceoryx2_level(rust_log: Option<&str>) -> iceoryx2::prelude::LogLevel {
+    use iceoryx2::prelude::LogLevel;
+    let named = rust_log
+        .unwrap_or("")
+        .split(',')
+        .filter_map(|d| d.trim().strip_prefix("iceoryx2="))
+        .next_back();
+    match named.map(str::to_ascii_lowercase).as_deref() {
+        Some("trace") => LogLevel::Trace,
+        Some("debug") => LogLevel::Debug,
+        Some("info") => LogLevel::Info,
+        Some("warn") => LogLevel::Warn,
+        Some("off") => LogLevel::Fatal,
+        _ => LogLevel::Error,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::prelude::LogLevel;
+
+    #[test]
+    fn iceoryx2_logs_errors_unless_rust_log_names_it() {
+        assert_eq!(iceoryx2_level(None), LogLevel::Error);
+        assert_eq!(iceoryx2_level(Some("debug")), LogLevel::Error);
+        assert_eq!(iceoryx2_level(Some("info,iceoryx2=debug")), LogLevel::Debug);
+        assert_eq!(iceoryx2_level(Some("iceoryx2=warn")), LogLevel::Warn);
+    }
 }

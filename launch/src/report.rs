@@ -1,5 +1,7 @@
 //! `dail report`: runs (or collects) every (task, method, seed) and writes a markdown table like
-//! the paper's Table 3, with the paper's numbers beside ours, plus `results.json`.
+//! the paper's Table 3, with the paper's numbers beside ours, plus `results.json` and one
+//! learning-curve plot per task (`curves-<task>.png`: every method's mean and min–max band over
+//! seeds). `dail report --collect-only` regenerates all of them from the finished runs.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -10,6 +12,7 @@ use dail_learner::run_files::{read_json, Summary, SUMMARY_FILE};
 use serde_json::json;
 
 use crate::cli::{ReportArgs, TrainArgs};
+use crate::plot::{Group, RunData};
 
 /// One column of the report: an algorithm plus config overrides.
 #[derive(Debug, Clone)]
@@ -136,6 +139,7 @@ pub fn report(a: ReportArgs) -> Result<()> {
     }
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let mut results: BTreeMap<(String, &'static str), Vec<Summary>> = BTreeMap::new();
+    let mut curves: BTreeMap<String, Vec<Group>> = BTreeMap::new();
     for task in &tasks {
         for m in &methods {
             for seed in &a.seeds {
@@ -158,15 +162,45 @@ pub fn report(a: ReportArgs) -> Result<()> {
                         out: Some(dir.clone()),
                         total_steps: None,
                         serial: false,
+                        quiet: false,
+                        dry_run: false,
                     })
                     .with_context(|| format!("{task} {} seed {seed}", m.label))?;
                 }
                 let s: Summary = read_json(&dir.join(SUMMARY_FILE))?;
                 results.entry((task.clone(), m.label)).or_default().push(s);
+                let run = RunData::load(&dir)?;
+                if run.records.is_empty() {
+                    continue; // offline (bc, random): no learning curve
+                }
+                let groups = curves.entry(task.clone()).or_default();
+                match groups.iter_mut().find(|g| g.label == m.label) {
+                    Some(g) => g.runs.push(run),
+                    None => groups.push(Group {
+                        label: m.label.to_string(),
+                        runs: vec![run],
+                    }),
+                }
             }
         }
     }
-    let md = markdown(&tasks, &methods, &results, &a);
+    let mut plots = vec![];
+    for (task, groups) in &curves {
+        let name = format!("curves-{task}.png");
+        crate::plot::curves(groups, task, &a.out.join(&name))?;
+        plots.push((task.clone(), name));
+    }
+    let mut md = markdown(&tasks, &methods, &results, &a);
+    if !plots.is_empty() {
+        let _ = writeln!(
+            md,
+            "\nLearning curves: mean (line) and min–max (band) over seeds of the 20-episode \
+             evaluations during training (left) and of the training episodes' return (right).\n"
+        );
+        for (task, name) in &plots {
+            let _ = writeln!(md, "![{task}]({name})\n");
+        }
+    }
     std::fs::write(a.out.join("report.md"), &md)?;
     let mut rows = vec![];
     for ((task, label), runs) in &results {

@@ -88,7 +88,13 @@ pub fn load_policy(dir: &Path) -> Result<(Config, Policy, ObsNormalizer, u64)> {
     Ok((cfg, policy, saved.normalizer, saved.policy_version))
 }
 
-/// `dail eval --run DIR --episodes N [--json]`.
+/// Name of `dail eval`'s JSON result in the run directory.
+pub const EVAL_JSON: &str = "eval.json";
+/// Name of `dail eval`'s markdown result in the run directory.
+pub const EVAL_MD: &str = "eval.md";
+
+/// `dail eval --run DIR --episodes N [--json]`: prints the result and writes it to
+/// `DIR/eval.json` (with every episode's return and length) and `DIR/eval.md`.
 pub fn eval(a: EvalArgs) -> Result<()> {
     pin();
     if a.episodes == 0 {
@@ -115,6 +121,19 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         "eval_episodes": r.episodes,
         "policy_version": version,
     });
+    let mut full = out.clone();
+    full["returns"] = json!(r.returns);
+    full["lengths"] = json!(r.lengths);
+    full["command"] = json!(format!(
+        "dail eval --run {} --episodes {}",
+        a.run.display(),
+        a.episodes
+    ));
+    let path = a.run.join(EVAL_JSON);
+    std::fs::write(&path, serde_json::to_string_pretty(&full)? + "\n")
+        .with_context(|| path.display().to_string())?;
+    let path = a.run.join(EVAL_MD);
+    std::fs::write(&path, eval_markdown(&full)).with_context(|| path.display().to_string())?;
     if a.json {
         println!("{out}");
     } else {
@@ -124,6 +143,34 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The markdown of an evaluation (the JSON `dail eval` writes).
+fn eval_markdown(e: &serde_json::Value) -> String {
+    let num = |k: &str| e[k].as_f64().map_or("—".to_string(), |x| format!("{x:.2}"));
+    let int = |k: &str| e[k].as_u64().map_or("—".to_string(), |x| x.to_string());
+    let lengths: Vec<f64> = e["lengths"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default();
+    let mean_len = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
+    format!(
+        "# Evaluation: {task} · {algo} · seed {seed}\n\n\
+         Deterministic actions (argmax / mean) in the learner domain, from the same starts as the\n\
+         run's final evaluation. Command: `{cmd}`.\n\n\
+         | task | algo | seed | episodes | mean return | std | mean length | policy version | env steps |\n\
+         |---|---|---|---|---|---|---|---|---|\n\
+         | {task} | {algo} | {seed} | {episodes} | {mean} | {std} | {mean_len:.1} | {version} | {steps} |\n",
+        task = e["task"].as_str().unwrap_or("?"),
+        algo = e["algo"].as_str().unwrap_or("?"),
+        seed = int("seed"),
+        cmd = e["command"].as_str().unwrap_or(""),
+        episodes = int("eval_episodes"),
+        mean = num("eval_mean"),
+        std = num("eval_std"),
+        version = int("policy_version"),
+        steps = int("env_steps"),
+    )
 }
 
 /// `dail demos --env E --out FILE [--run DIR]`.
@@ -155,6 +202,8 @@ pub fn demos(a: DemosArgs) -> Result<()> {
                 out: Some(out.clone()),
                 total_steps: None,
                 serial: false,
+                quiet: false,
+                dry_run: false,
             })?;
             out
         }

@@ -21,6 +21,8 @@ use dail_learner::learner::CHECKPOINT_DIR;
 use dail_learner::learner::{Learner, LearnerPoll};
 use dail_learner::run_files::Summary;
 
+use crate::progress::Progress;
+
 /// How long the schedule may go without progress before it is declared stalled.
 const STALL_LIMIT: Duration = Duration::from_secs(30);
 
@@ -58,7 +60,13 @@ fn save_actors(dir: &Path, update: u64, actors: &[ActorWorker<InProcess>]) -> Re
 
 /// Runs a whole training in this thread (`resume`: from the newest valid checkpoint and the
 /// actor snapshots saved with it — bit-identical to a run that was never interrupted).
-pub fn run(cfg: Config, dir: &Path, run_id: &str, resume: bool) -> Result<Summary> {
+pub fn run(
+    cfg: Config,
+    dir: &Path,
+    run_id: &str,
+    resume: bool,
+    progress: &mut Progress,
+) -> Result<Summary> {
     dail_common::nn::pin_threads(1);
     let mut learner = Learner::<InProcess>::new(cfg.clone(), dir, run_id)?;
     let mut actors = (0..cfg.actors)
@@ -107,6 +115,9 @@ pub fn run(cfg: Config, dir: &Path, run_id: &str, resume: bool) -> Result<Summar
             LearnerPoll::Waiting => {}
         }
         let u = learner.updates();
+        if u != before {
+            progress.poll();
+        }
         if u != before && every > 0 && u.is_multiple_of(every) {
             // The learner just wrote checkpoint `u`; the actors have not yet taken its weights.
             save_actors(dir, u, &actors)?;

@@ -1,6 +1,6 @@
 //! `dail train`: resolves the config, prepares the run directory, starts the learner and the
-//! actors as child processes, forwards their logs, and stops everything cleanly on Ctrl-C or
-//! when one of them fails.
+//! actors as child processes, forwards their logs, shows the progress (`crate::progress`), and
+//! stops everything cleanly on Ctrl-C or when one of them fails.
 
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
@@ -17,6 +17,7 @@ use dail_learner::learner::CHECKPOINT_DIR;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
 use crate::cli::{ResumeArgs, ScaleArgs, TrainArgs};
+use crate::progress::{eprint, Progress};
 use crate::roles::RUN_ID_FILE;
 
 /// Marker the learner writes once its services exist and version 0 is published.
@@ -117,9 +118,14 @@ struct ChildProc {
 }
 
 impl ChildProc {
-    fn spawn(name: &str, args: &[&str]) -> Result<Self> {
+    /// Starts `dail ARGS` in a hidden role; `quiet`: its log is kept to warnings and errors
+    /// (unless `RUST_LOG` says otherwise).
+    fn spawn(name: &str, args: &[&str], quiet: bool) -> Result<Self> {
         let exe = std::env::current_exe().context("locating the dail executable")?;
         let mut cmd = Command::new(exe);
+        if quiet && std::env::var_os("RUST_LOG").is_none() {
+            cmd.env("RUST_LOG", "warn");
+        }
         cmd.args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -143,7 +149,7 @@ impl ChildProc {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                 match hold.lock().expect("not poisoned").as_mut() {
                     Some(buf) => buf.push(format!("{prefix}{line}")),
-                    None => eprintln!("{prefix}{line}"),
+                    None => eprint(&format!("{prefix}{line}")),
                 }
                 if !line.trim().is_empty() {
                     *last.lock().expect("not poisoned") = line;
@@ -163,7 +169,7 @@ impl ChildProc {
     fn go_live(&self) {
         if let Some(lines) = self.held.lock().expect("not poisoned").take() {
             for l in lines {
-                eprintln!("{l}");
+                eprint(&l);
             }
         }
     }
@@ -246,20 +252,28 @@ fn prepare_run_dir(dir: &Path, cfg: &Config, run_id: &str) -> Result<()> {
 /// `dail train`.
 pub fn train(a: TrainArgs) -> Result<()> {
     let cfg = resolve_config(&a)?;
+    if a.dry_run {
+        print!("{}", cfg.to_toml());
+        return Ok(());
+    }
     let dir = a.out.clone().unwrap_or_else(|| default_out(&cfg));
     let run_id = new_run_id(&cfg);
     prepare_run_dir(&dir, &cfg, &run_id)?;
     if a.serial {
-        eprintln!(
-            "dail: training {} with {} on {} in-process actor(s), seed {} (serial) -> {}",
-            cfg.task,
-            cfg.algo,
-            cfg.actors,
-            cfg.seed,
-            dir.display()
-        );
-        let summary = crate::serial::run(cfg, &dir, &run_id, false)?;
-        print_summary(&summary)?;
+        if !a.quiet {
+            eprint(&format!(
+                "dail: training {} with {} on {} in-process actor(s), seed {} (serial) -> {}",
+                cfg.task,
+                cfg.algo,
+                cfg.actors,
+                cfg.seed,
+                dir.display()
+            ));
+        }
+        let mut progress = Progress::new(&dir, cfg.run.total_env_steps, a.quiet);
+        let summary = crate::serial::run(cfg, &dir, &run_id, false, &mut progress)?;
+        progress.finish();
+        print_summary(&summary, a.quiet)?;
         return Ok(());
     }
     let banner = format!(
@@ -270,7 +284,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         cfg.seed,
         dir.display()
     );
-    supervise(&cfg, &dir, false, &banner)
+    supervise(&cfg, &dir, false, &banner, a.quiet)
 }
 
 /// `dail resume --run DIR [--actors M]`: continues from the newest valid checkpoint, with the
@@ -304,23 +318,31 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
         a.run.display()
     );
     if a.serial {
-        let summary = crate::serial::run(cfg, &a.run, &run_id, true)?;
-        return print_summary(&summary);
+        if !a.quiet {
+            eprint(&format!("{banner} (serial)"));
+        }
+        let mut progress = Progress::new(&a.run, cfg.run.total_env_steps, a.quiet);
+        let summary = crate::serial::run(cfg, &a.run, &run_id, true, &mut progress)?;
+        progress.finish();
+        return print_summary(&summary, a.quiet);
     }
-    supervise(&cfg, &a.run, true, &banner)
+    supervise(&cfg, &a.run, true, &banner, a.quiet)
 }
 
 /// Starts the learner (resuming if asked) and the actors of a prepared run directory and
 /// supervises them to the end.
-fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()> {
+fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) -> Result<()> {
     let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
-    let mut learner = start_learner(dir, resume, &interrupted, Some(banner))?;
+    let banner = (!quiet).then_some(banner);
+    let mut learner = start_learner(dir, resume, &interrupted, banner, quiet)?;
+    let mut progress = Progress::new(dir, cfg.run.total_env_steps, quiet);
     let spawn_actor = |i: usize| {
         let id = i.to_string();
         let a = ChildProc::spawn(
             &format!("actor {i}"),
             &["actor", "--run", &dir_s, "--id", &id],
+            quiet,
         )?;
         a.go_live();
         Ok::<_, anyhow::Error>(a)
@@ -334,6 +356,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()>
 
     // Supervise until the learner ends or something fails beyond repair.
     let outcome: Result<()> = loop {
+        progress.poll();
         if interrupted.load(Ordering::SeqCst) {
             // The terminal's SIGINT reached every child too; make sure the learner finishes.
             learner.signal(libc::SIGINT);
@@ -369,7 +392,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()>
             learner_restarts += 1;
             let wait = backoff(sup.backoff_ms, learner_restarts);
             let has_ckpt = !dail_common::checkpoint::list(&dir.join(CHECKPOINT_DIR))?.is_empty();
-            eprintln!(
+            eprint(&format!(
                 "dail: learner died ({status}); restart {learner_restarts}/{} in {wait:?} {}",
                 sup.learner_restarts,
                 if has_ckpt {
@@ -377,14 +400,17 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()>
                 } else {
                     "from scratch (no checkpoint yet)"
                 }
-            );
+            ));
             std::thread::sleep(wait);
-            learner = start_learner(dir, has_ckpt, &interrupted, None)?;
+            learner = start_learner(dir, has_ckpt, &interrupted, None, quiet)?;
             continue;
         }
         if let Some(n) = read_scale_request(dir)? {
             if n != actors.len() {
-                eprintln!("dail: scaling from {} to {n} actor(s)", actors.len());
+                eprint(&format!(
+                    "dail: scaling from {} to {n} actor(s)",
+                    actors.len()
+                ));
                 while actors.len() > n {
                     let mut a = actors.pop().expect("non-empty");
                     a.signal(libc::SIGTERM);
@@ -412,19 +438,20 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str) -> Result<()>
             }
             actor_restarts[i] += 1;
             let wait = backoff(sup.backoff_ms, actor_restarts[i]);
-            eprintln!(
+            eprint(&format!(
                 "dail: {} died ({s}); respawn {}/{} in {wait:?}",
                 a.name, actor_restarts[i], sup.actor_restarts
-            );
+            ));
             std::thread::sleep(wait);
             *a = spawn_actor(i)?;
         }
         std::thread::sleep(Duration::from_millis(50));
     };
     let _ = std::fs::remove_file(dir.join(READY_FILE));
+    progress.finish();
     outcome?;
     let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
-    print_summary(&summary)
+    print_summary(&summary, quiet)
 }
 
 /// File through which `dail scale` asks a running supervisor for another actor count.
@@ -500,6 +527,7 @@ fn start_learner(
     resume: bool,
     interrupted: &AtomicBool,
     banner: Option<&str>,
+    quiet: bool,
 ) -> Result<ChildProc> {
     let dir_s = dir.display().to_string();
     let mut args = vec!["learner", "--run", dir_s.as_str()];
@@ -507,7 +535,7 @@ fn start_learner(
         args.push("--resume");
     }
     let _ = std::fs::remove_file(dir.join(READY_FILE));
-    let mut learner = ChildProc::spawn("learner", &args)?;
+    let mut learner = ChildProc::spawn("learner", &args, quiet)?;
     let t0 = Instant::now();
     while !dir.join(READY_FILE).exists() {
         if let Some(status) = learner.try_wait()? {
@@ -525,15 +553,19 @@ fn start_learner(
         std::thread::sleep(Duration::from_millis(10));
     }
     if let Some(b) = banner {
-        eprintln!("{b}");
+        eprint(b);
     }
     learner.go_live();
     Ok(learner)
 }
 
-fn print_summary(summary: &Summary) -> Result<()> {
+/// The summary as JSON on stdout and (unless `quiet`) in words on stderr.
+fn print_summary(summary: &Summary, quiet: bool) -> Result<()> {
     println!("{}", serde_json::to_string(summary)?);
-    eprintln!(
+    if quiet {
+        return Ok(());
+    }
+    eprint(&format!(
         "dail: {} {} seed {}: eval {:.2} ± {:.2} over {} episodes after {} env steps in {:.1} s",
         summary.task,
         summary.algo,
@@ -543,6 +575,6 @@ fn print_summary(summary: &Summary) -> Result<()> {
         summary.eval_episodes,
         summary.env_steps_trained,
         summary.wall_seconds
-    );
+    ));
     Ok(())
 }
