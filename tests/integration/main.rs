@@ -1,8 +1,11 @@
 //! Integration tests: every module launches the real `dail` binary.
 mod bad_input;
 mod checkpoints;
+mod cli_help;
 mod env_replay;
 mod fault_injection;
 mod isolation;
+mod outputs;
+mod progress;
 mod scaling;
 mod train;
