@@ -47,7 +47,7 @@ pub enum Command {
     /// return (right) against trained env steps. Runs whose configs differ only in seed (and
     /// actor count, transport, supervision) form one group: its mean is drawn as a line and its
     /// min–max across seeds as a band; a run that stopped because it reached its target keeps
-    /// its last value.
+    /// its last evaluation to the end of the plot.
     ///
     /// `--trace` (a 1280×800 PNG, one run): the states and actions over time of the first expert
     /// demonstration (left) and of one deterministic episode of the run's final policy in the
@@ -71,8 +71,11 @@ pub enum Command {
     )]
     Demos(DemosArgs),
     /// Run (or collect) seeds × tasks × methods and write a Table-3-style report.
+    ///
+    /// Writes report.md, results.json and curves-TASK.png (every method's mean and min–max band
+    /// over seeds) into --out; runs that finished already are collected, not trained again.
     #[command(
-        after_help = "Examples:\n  dail report --out reports/low-dim                       # all tasks, all methods, 5 seeds\n  dail report --tasks pendulum-cartpole --methods dail-gan const-reward --seeds 0 1 --out reports/pc"
+        after_help = "Examples:\n  dail report --out reports/low-dim                       # all tasks, all methods, 5 seeds\n  dail report --tasks pendulum-cartpole --methods dail-gan const+1 --seeds 0 1 --out reports/pc\n  dail report --out reports/low-dim --collect-only        # redraw tables and plots, train nothing"
     )]
     Report(ReportArgs),
     /// Environment tools.

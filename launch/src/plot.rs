@@ -154,11 +154,22 @@ fn interp(s: &[(f64, f64)], x: f64, hold: bool) -> Option<f64> {
     Some(a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0))
 }
 
-fn band(group: &Group, key: &str) -> Option<Band> {
+/// The band of `group`'s `key`; with `x_end`, a run that stopped at its target holds its last
+/// value up to there (the end of the plot).
+fn band(group: &Group, key: &str, x_end: Option<f64>) -> Option<Band> {
     let series: Vec<(Vec<(f64, f64)>, bool)> = group
         .runs
         .iter()
-        .map(|r| (r.series(key), r.solved()))
+        .map(|r| {
+            let mut s = r.series(key);
+            let solved = r.solved() && x_end.is_some();
+            if let (Some(&(x, y)), Some(end)) = (s.last(), x_end) {
+                if solved && x < end {
+                    s.push((end, y));
+                }
+            }
+            (s, solved)
+        })
         .filter(|(s, _)| !s.is_empty())
         .collect();
     if series.is_empty() {
@@ -313,13 +324,28 @@ pub fn plot(a: PlotArgs) -> Result<()> {
 /// Draws the learning curves of `groups` into `out` ([`CURVES_SIZE`]): evaluation return on the
 /// left, training episodes' return on the right, against trained env steps.
 pub fn curves(groups: &[Group], title: &str, out: &Path) -> Result<()> {
+    // (metric, caption, whether a run that reached its target holds its last value: true for
+    // the evaluation, which is what the target is judged on)
     let panels = [
-        ("charts/eval_return", "evaluation return (deterministic)"),
-        ("charts/episodic_return", "training episodes' return"),
+        (
+            "charts/eval_return",
+            "evaluation return (deterministic)",
+            true,
+        ),
+        ("charts/episodic_return", "training episodes' return", false),
     ];
     let bands: Vec<Vec<Option<Band>>> = panels
         .iter()
-        .map(|(key, _)| groups.iter().map(|g| band(g, key)).collect())
+        .map(|(key, _, hold)| {
+            let x_end = groups
+                .iter()
+                .flat_map(|g| &g.runs)
+                .flat_map(|r| r.series(key))
+                .map(|p| p.0)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let x_end = hold.then_some(x_end);
+            groups.iter().map(|g| band(g, key, x_end)).collect()
+        })
         .collect();
     if bands.iter().flatten().all(Option::is_none) {
         let dirs: Vec<String> = groups
@@ -332,31 +358,107 @@ pub fn curves(groups: &[Group], title: &str, out: &Path) -> Result<()> {
         );
     }
     register_font();
-    let draw = || -> DrawResult {
-        let root = BitMapBackend::new(out, CURVES_SIZE).into_drawing_area();
+    let labels: Vec<String> = groups
+        .iter()
+        .map(|g| match g.runs.len() {
+            1 => g.label.clone(),
+            n => format!("{} ({n} runs)", g.label),
+        })
+        .collect();
+    let draw = |buf: &mut [u8]| -> DrawResult {
+        let root = BitMapBackend::with_buffer(buf, CURVES_SIZE).into_drawing_area();
         root.fill(&WHITE)?;
         let root = root.titled(title, ("sans-serif", 24))?;
-        let halves = root.split_evenly((1, 2));
-        let labels: Vec<String> = groups
-            .iter()
-            .map(|g| match g.runs.len() {
-                1 => g.label.clone(),
-                n => format!("{} ({n} runs)", g.label),
-            })
-            .collect();
-        for ((area, (_, name)), bs) in halves.iter().zip(panels).zip(&bands) {
-            panel(area, name, &labels, bs)?;
+        let rows = legend_rows(&root, &labels);
+        let (plots, legend_area) = root.split_vertically(CURVES_SIZE.1 - 40 - 22 * rows as u32);
+        let halves = plots.split_evenly((1, 2));
+        for ((area, (_, name, _)), bs) in halves.iter().zip(panels).zip(&bands) {
+            panel(area, name, bs)?;
         }
+        legend(&legend_area, &labels)?;
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow!("{}: {e}", out.display()))
+    render(out, CURVES_SIZE, draw)
+}
+
+/// Draws into an RGB buffer and writes it as a PNG (best compression: the bands' blended
+/// colours make the default encoding several times larger), atomically.
+fn render(out: &Path, size: (u32, u32), draw: impl FnOnce(&mut [u8]) -> DrawResult) -> Result<()> {
+    let mut buf = vec![255u8; size.0 as usize * size.1 as usize * 3];
+    draw(&mut buf).map_err(|e| anyhow!("{}: {e}", out.display()))?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
+    let tmp = out.with_extension("png.tmp");
+    let write = || -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        let mut enc = png::Encoder::new(file, size.0, size.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Best);
+        enc.set_filter(png::FilterType::Paeth);
+        let mut w = enc.write_header()?;
+        w.write_image_data(&buf)?;
+        w.finish()?;
+        Ok(())
+    };
+    write().map_err(|e| anyhow!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, out).with_context(|| out.display().to_string())
+}
+
+/// Font size of the legend.
+const LEGEND_FONT: u32 = 14;
+
+/// Where each legend entry (a coloured line and its label) goes: `(row, x)`, packed left to
+/// right in rows under the panels.
+fn legend_layout(area: &DrawingArea<BitMapBackend, Shift>, labels: &[String]) -> Vec<(usize, i32)> {
+    let width = area.dim_in_pixel().0 as i32 - 40;
+    let (mut row, mut x) = (0usize, 0i32);
+    labels
+        .iter()
+        .map(|l| {
+            let w = area
+                .estimate_text_size(l, &("sans-serif", LEGEND_FONT).into_text_style(area))
+                .map_or(8 * l.len() as i32, |(w, _)| w as i32)
+                + 50;
+            if x > 0 && x + w > width {
+                row += 1;
+                x = 0;
+            }
+            let at = (row, x);
+            x += w;
+            at
+        })
+        .collect()
+}
+
+fn legend_rows(area: &DrawingArea<BitMapBackend, Shift>, labels: &[String]) -> usize {
+    legend_layout(area, labels)
+        .last()
+        .map_or(1, |(row, _)| row + 1)
+}
+
+fn legend(area: &DrawingArea<BitMapBackend, Shift>, labels: &[String]) -> DrawResult {
+    for (i, (label, (row, x))) in labels.iter().zip(legend_layout(area, labels)).enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let (x, y) = (x + 40, 12 + 22 * row as i32);
+        area.draw(&PathElement::new(
+            vec![(x, y + 8), (x + 24, y + 8)],
+            color.stroke_width(3),
+        ))?;
+        area.draw(&Text::new(
+            label.clone(),
+            (x + 30, y),
+            ("sans-serif", LEGEND_FONT),
+        ))?;
+    }
+    Ok(())
 }
 
 fn panel(
     area: &DrawingArea<BitMapBackend, Shift>,
     name: &str,
-    labels: &[String],
     bands: &[Option<Band>],
 ) -> DrawResult {
     let present: Vec<&Band> = bands.iter().flatten().collect();
@@ -385,34 +487,38 @@ fn panel(
         .x_desc("trained env steps")
         .y_desc("return")
         .x_label_formatter(&|x| steps_label(*x, x1 - x0))
+        .y_label_formatter(&|y| {
+            if y1 - y0 > 10.0 {
+                format!("{y:.0}")
+            } else {
+                format!("{y:.2}")
+            }
+        })
         .label_style(("sans-serif", 14))
         .draw()?;
-    for (i, (b, label)) in bands.iter().zip(labels).enumerate() {
+    // Bands first, so that every mean line stays visible on top of them.
+    let alpha = if present.len() > 3 { 0.12 } else { 0.2 };
+    for (i, b) in bands.iter().enumerate() {
         let Some(b) = b else { continue };
-        let color = PALETTE[i % PALETTE.len()];
         if b.lo != b.hi {
+            let color = PALETTE[i % PALETTE.len()];
             let mut pts: Vec<(f64, f64)> = b.x.iter().copied().zip(b.hi.iter().copied()).collect();
             pts.extend(b.x.iter().copied().zip(b.lo.iter().copied()).rev());
-            chart.draw_series(std::iter::once(Polygon::new(pts, color.mix(0.2).filled())))?;
+            chart.draw_series(std::iter::once(Polygon::new(
+                pts,
+                color.mix(alpha).filled(),
+            )))?;
         }
+    }
+    for (i, b) in bands.iter().enumerate() {
+        let Some(b) = b else { continue };
+        let color = PALETTE[i % PALETTE.len()];
         let line: Vec<(f64, f64)> = b.x.iter().copied().zip(b.mean.iter().copied()).collect();
-        chart
-            .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?
-            .label(label.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        chart.draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))?;
         if line.len() == 1 {
             chart.draw_series(line.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font(("sans-serif", 14))
-        .draw()?;
     Ok(())
 }
 
@@ -527,8 +633,8 @@ pub fn trace(run: &Path, demos: Option<&Path>, out: &Path) -> Result<()> {
         cfg.task, cfg.algo, cfg.seed
     );
     register_font();
-    let draw = || -> DrawResult {
-        let root = BitMapBackend::new(out, TRACE_SIZE).into_drawing_area();
+    let draw = |buf: &mut [u8]| -> DrawResult {
+        let root = BitMapBackend::with_buffer(buf, TRACE_SIZE).into_drawing_area();
         root.fill(&WHITE)?;
         let root = root.titled(&title, ("sans-serif", 24))?;
         let cells = root.split_evenly((2, 2));
@@ -561,7 +667,7 @@ pub fn trace(run: &Path, demos: Option<&Path>, out: &Path) -> Result<()> {
         root.present()?;
         Ok(())
     };
-    draw().map_err(|e| anyhow!("{}: {e}", out.display()))
+    render(out, TRACE_SIZE, draw)
 }
 
 /// Steps of the moving average of discrete actions.
@@ -723,7 +829,7 @@ mod tests {
         assert_eq!(groups[0].label, "dail-gan (dail_gan.lambda=1.0)");
         assert_eq!(groups[1].label, "gail");
         assert_eq!(groups[2].label, "dail-gan (dail_gan.lambda=2.0)");
-        let b = band(&groups[0], "charts/eval_return").unwrap();
+        let b = band(&groups[0], "charts/eval_return", Some(3.0)).unwrap();
         assert_eq!(b.x, [1.0, 3.0]);
         assert_eq!(b.mean, [1.0, 4.0]);
         assert_eq!(b.lo, [0.0, 2.0]);
