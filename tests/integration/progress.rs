@@ -83,14 +83,13 @@ fn quiet_prints_no_progress() {
 /// steps, ETA, update, steps/s and the last evaluation.
 #[test]
 fn progress_bar_on_a_terminal() {
-    if std::process::Command::new("script")
-        .arg("--version")
-        .output()
-        .is_err()
-    {
-        eprintln!("skipped: util-linux `script` is not installed");
-        return;
-    }
+    assert!(
+        std::process::Command::new("script")
+            .arg("--version")
+            .output()
+            .is_ok(),
+        "util-linux `script` is missing: install it with `apt-get install bsdutils`"
+    );
     let dir = scratch("progress-bar");
     let cfg = write_config(&dir, SHORT);
     let run = dir.join("run");
