@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # The whole test suite, with every set-up step it needs, on a fresh machine:
 #   scripts/test.sh
-# Builds the `dail` binary (the integration tests launch it as learner and actor processes),
-# then runs every unit and integration test in release mode, and ends with one totals line.
+# Fetches the MuJoCo library and the Adroit models if they are not there yet
+# (scripts/setup_mujoco.sh; a no-op once done), builds the `dail` binary (the integration tests
+# launch it as learner and actor processes), then runs every unit and integration test in release
+# mode, and ends with one totals line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+./scripts/setup_mujoco.sh
 cargo build --release --locked -p dail-launch
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
