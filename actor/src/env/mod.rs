@@ -1,6 +1,9 @@
-//! Gymnasium 1.x classic-control environments, reimplemented bit-for-bit.
+//! Gymnasium 1.x classic-control environments, reimplemented bit-for-bit, and the MuJoCo Adroit
+//! tasks of gymnasium-robotics ([`adroit`]).
 //!
-//! [`make_env`] builds `CartPole-v1`, `Acrobot-v1` or `Pendulum-v1` as a boxed [`Env`]. Each one
+//! [`make_env`] builds `CartPole-v1`, `Acrobot-v1`, `Pendulum-v1`, `AdroitHandDoor-v1` or
+//! `AdroitHandHammer-v1` as a boxed [`Env`]; [`make_env_with`] builds an Adroit task in a shifted
+//! domain ([`AdroitDomain`]). Each classic-control one
 //! reproduces Gymnasium's `gymnasium.make(ID)` (the raw environment plus the `TimeLimit`
 //! wrapper): the same constants, the same floating-point operations in the same order and
 //! precision (float64 physics, float32 observations, Pendulum's float32 torque terms), the
@@ -21,13 +24,20 @@
 //! * `step` and `reset` do not allocate.
 //!
 //! [`replay`] parses action files and replays a fixed action sequence from a given state.
+//!
+//! The Adroit tasks run MuJoCo 3.17.0; they match gymnasium-robotics 1.4.2 except for the sign of
+//! one reward term (see [`adroit`]), and report a per-step success flag
+//! ([`Env::info_success`]).
 
 pub mod acrobot;
+pub mod adroit;
 pub mod cartpole;
 pub mod pendulum;
 pub mod replay;
 
 use rand::rngs::StdRng;
+
+pub use adroit::AdroitDomain;
 
 /// Action space of an environment.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,8 +98,35 @@ pub struct StepResult {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     /// `make_env` / `env_spec` got an ID that is not in [`ENV_IDS`].
-    #[error("unknown environment '{0}' (expected one of CartPole-v1, Acrobot-v1, Pendulum-v1)")]
+    #[error(
+        "unknown environment '{0}' (expected one of CartPole-v1, Acrobot-v1, Pendulum-v1, \
+         AdroitHandDoor-v1, AdroitHandHammer-v1)"
+    )]
     UnknownEnv(String),
+    /// The Adroit model files are not where they are looked for (see [`adroit::assets_dir`]).
+    #[error("{env}: model file {path} not found: run scripts/setup_mujoco.sh (or set DAIL_ADROIT_ASSETS to the adroit_hand folder)")]
+    MissingAssets {
+        /// Environment ID.
+        env: &'static str,
+        /// The file looked for.
+        path: String,
+    },
+    /// MuJoCo could not load or set up the model.
+    #[error("{env}: MuJoCo model: {msg}")]
+    ModelLoad {
+        /// Environment ID.
+        env: &'static str,
+        /// What went wrong.
+        msg: String,
+    },
+    /// A domain shift that does not apply to the environment, or an invalid value.
+    #[error("{env}: bad domain: {msg}")]
+    BadDomain {
+        /// Environment ID.
+        env: &'static str,
+        /// What was wrong.
+        msg: String,
+    },
     /// `set_state` got a state of the wrong length.
     #[error("{env}: state must have {expected} values, got {got}")]
     WrongStateLen {
@@ -185,6 +222,13 @@ pub trait Env: Send {
     /// Pendulum clips the torque to `[-2, 2]` as Gymnasium does (a NaN torque is rejected).
     /// Writes the next observation into `obs`.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<StepResult, EnvError>;
+
+    /// Gymnasium's per-step `info["success"]` of the last step, for environments that have one
+    /// (the Adroit tasks: Door hinge ≥ 1.35 rad, Hammer nail within 0.01 m of the goal); `None`
+    /// for the others, and before the first step after a reset or restore.
+    fn info_success(&self) -> Option<bool> {
+        None
+    }
 }
 
 /// Checks a snapshot's length (`state_dim + extra` values).
@@ -203,15 +247,42 @@ pub(crate) fn check_snapshot(spec: &EnvSpec, snap: &[f64], extra: usize) -> Resu
 }
 
 /// Gym IDs accepted by `make_env`.
-pub const ENV_IDS: [&str; 3] = ["CartPole-v1", "Acrobot-v1", "Pendulum-v1"];
+pub const ENV_IDS: [&str; 5] = [
+    "CartPole-v1",
+    "Acrobot-v1",
+    "Pendulum-v1",
+    "AdroitHandDoor-v1",
+    "AdroitHandHammer-v1",
+];
 
-/// Builds the environment registered under `id` (one of [`ENV_IDS`]). It must be reset (or
-/// given a state) before the first step.
+/// Builds the environment registered under `id` (one of [`ENV_IDS`]) in its nominal domain. It
+/// must be reset (or given a state) before the first step. The Adroit tasks load their MuJoCo
+/// model ([`EnvError::MissingAssets`] when `scripts/setup_mujoco.sh` has not run).
 pub fn make_env(id: &str) -> Result<Box<dyn Env>, EnvError> {
+    make_env_with(id, &AdroitDomain::NOMINAL)
+}
+
+/// [`make_env`] in a shifted domain: `domain` sets physical parameters of the Adroit tasks (the
+/// DAIL-GAN learner domains: Door panel friction, Hammer mass). A shift that does not apply to
+/// `id` (any shift for the classic-control envs, the Door field for Hammer and the other way
+/// round) is [`EnvError::BadDomain`].
+pub fn make_env_with(id: &str, domain: &AdroitDomain) -> Result<Box<dyn Env>, EnvError> {
+    let classic = |env: Box<dyn Env>| {
+        if domain.is_nominal() {
+            Ok(env)
+        } else {
+            Err(EnvError::BadDomain {
+                env: env.spec().id,
+                msg: "domain shifts apply to the Adroit environments only".into(),
+            })
+        }
+    };
     match id {
-        cartpole::ID => Ok(Box::new(cartpole::CartPole::new())),
-        acrobot::ID => Ok(Box::new(acrobot::Acrobot::new())),
-        pendulum::ID => Ok(Box::new(pendulum::Pendulum::new())),
+        cartpole::ID => classic(Box::<cartpole::CartPole>::default()),
+        acrobot::ID => classic(Box::<acrobot::Acrobot>::default()),
+        pendulum::ID => classic(Box::<pendulum::Pendulum>::default()),
+        adroit::door::ID => Ok(Box::new(adroit::door::Door::new(domain)?)),
+        adroit::hammer::ID => Ok(Box::new(adroit::hammer::Hammer::new(domain)?)),
         _ => Err(EnvError::UnknownEnv(id.to_string())),
     }
 }
@@ -222,6 +293,8 @@ pub fn env_spec(id: &str) -> Result<EnvSpec, EnvError> {
         cartpole::ID => Ok(cartpole::spec()),
         acrobot::ID => Ok(acrobot::spec()),
         pendulum::ID => Ok(pendulum::spec()),
+        adroit::door::ID => Ok(adroit::door::spec()),
+        adroit::hammer::ID => Ok(adroit::hammer::spec()),
         _ => Err(EnvError::UnknownEnv(id.to_string())),
     }
 }
@@ -373,7 +446,8 @@ mod tests {
         let err = make_env("MountainCar-v0").err().unwrap();
         assert_eq!(
             err.to_string(),
-            "unknown environment 'MountainCar-v0' (expected one of CartPole-v1, Acrobot-v1, Pendulum-v1)"
+            "unknown environment 'MountainCar-v0' (expected one of CartPole-v1, Acrobot-v1, \
+             Pendulum-v1, AdroitHandDoor-v1, AdroitHandHammer-v1)"
         );
         assert!(matches!(
             env_spec("cartpole-v1"),
@@ -410,7 +484,8 @@ mod tests {
         for id in ENV_IDS {
             let mut env = make_env(id).unwrap();
             let mut obs = vec![0.0; env.spec().obs_dim];
-            let err = env.step(&[0.0], &mut obs).unwrap_err();
+            let act = vec![0.0; env.spec().action_space.dim()];
+            let err = env.step(&act, &mut obs).unwrap_err();
             assert_eq!(err, EnvError::ResetNeeded { env: env.spec().id });
         }
     }
@@ -445,8 +520,9 @@ mod tests {
             let good = vec![0.1; spec.state_dim];
             env.set_state(&good, &mut obs).unwrap();
             assert_eq!(env.state(), good);
+            let act = vec![0.0; spec.action_space.dim()];
             assert!(matches!(
-                env.step(&[0.0], &mut short_obs),
+                env.step(&act, &mut short_obs),
                 Err(EnvError::WrongObsLen { .. })
             ));
         }
@@ -491,7 +567,11 @@ mod tests {
             let act = |rng: &mut StdRng| -> Vec<f32> {
                 match &spec.action_space {
                     ActionSpace::Discrete(n) => vec![rng.gen_range(0..*n) as f32],
-                    ActionSpace::Box { low, high } => vec![rng.gen_range(low[0]..high[0])],
+                    ActionSpace::Box { low, high } => low
+                        .iter()
+                        .zip(high)
+                        .map(|(&l, &h)| rng.gen_range(l..h))
+                        .collect(),
                 }
             };
             for _ in 0..37 {
