@@ -6,11 +6,13 @@
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
+//! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
 pub mod checkpoint;
 pub mod config;
 pub mod dail_gan_config;
+pub mod dapg;
 pub mod demos;
 pub mod error;
 pub mod nn;

@@ -516,6 +516,10 @@ impl<T: Task> Env for Adroit<T> {
 #[cfg(test)]
 pub(crate) mod reference;
 
+/// The DAPG experts in these environments.
+#[cfg(test)]
+mod experts;
+
 #[cfg(test)]
 mod tests {
     use super::*;
