@@ -5,6 +5,7 @@ Run from anywhere (any python3 >= 3.10 with venv and pip):
 
     python3 scripts/adroit_reference.py            # writes actor/tests/data/adroit/{door,hammer}.npz
     python3 scripts/adroit_reference.py --out DIR  # write elsewhere
+    python3 scripts/adroit_reference.py --bench 5  # only time the Python envs (steps/s)
 
 Unless it already runs inside it, the script creates the virtual environment
 third_party/adroit-venv (git-ignored) with the pinned packages below from PyPI and re-runs itself
@@ -324,14 +325,43 @@ def write(out: Path, stem: str, env_id: str, trajs: list[dict]) -> None:
     print(f"wrote {out / stem}.npz ({(out / f'{stem}.npz').stat().st_size / 1e3:.0f} kB)", file=sys.stderr)
 
 
+def bench(seconds: float) -> None:
+    """Steps per second of gymnasium.make(ID) with uniform random float32 actions (reset on
+    truncation), per second of wall time and of this process' CPU time: the Python side of
+    `dail bench --only env/Adroit`."""
+    import time
+
+    for kind in (Door, Hammer):
+        env = gym.make(kind.env_id)
+        rng = np.random.default_rng(0)
+        env.reset(seed=0)
+        steps, t0, c0 = 0, time.perf_counter(), time.process_time()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(100):
+                a = rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
+                _, _, _, truncated, _ = env.step(a)
+                if truncated:
+                    env.reset()
+            steps += 100
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        print(json.dumps({"bench": f"python/{kind.env_id}", "steps_per_s": steps / wall,
+                          "steps_per_cpu_s": steps / cpu}))
+        env.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--bench", type=float, metavar="SECONDS",
+                    help="only time the Python environments (steps/s), SECONDS per env")
     shared = Path(os.environ.get("DAIL_SHARED_DIR", REPO.parent / "shared")) / "data" / "adroit"
     ap.add_argument("--shared", type=Path, default=shared,
                     help="folder of the DAPG files (default: $DAIL_SHARED_DIR/data/adroit, "
                          "DAIL_SHARED_DIR defaulting to ../shared beside the repository)")
     args = ap.parse_args()
+    if args.bench:
+        bench(args.bench)
+        return
     for stem, kind, make in [("door", Door, door), ("hammer", Hammer, hammer)]:
         print(f"{kind.env_id}:", file=sys.stderr)
         write(args.out, stem, kind.env_id, make(args.shared))

@@ -1,8 +1,10 @@
 //! `dail bench`: throughput benchmarks (not timed tests). Prints one JSON object per line.
 //!
-//! - `env/<id>`: raw environment steps per second on one core (uniform random actions);
+//! - `env/<id>`: raw environment steps per second on one core (uniform random actions), for every
+//!   id of `ENV_IDS` (the Adroit tasks included), per second of wall time (`steps_per_s`) and of
+//!   the thread's CPU time (`steps_per_cpu_s`, the per-core figure on a busy machine);
 //! - `rollout/<id>`: an actor's collection loop without transport — K env copies plus the
-//!   batched policy forward — steps per second on one core;
+//!   batched policy forward — steps per second on one core, for the envs that have a task;
 //! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
 //!   publisher processes that write rows straight into loaned samples.
 
@@ -27,21 +29,34 @@ const ACT: usize = 1;
 pub fn bench(a: BenchArgs) -> Result<()> {
     dail_common::nn::pin_threads(1);
     let secs = a.seconds;
-    for id in ENV_IDS {
-        let sps = env_steps_per_s(id, secs)?;
+    let wanted = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
+    for id in ENV_IDS
+        .into_iter()
+        .filter(|id| wanted(&format!("env/{id}")))
+    {
+        let (sps, cpu_sps) = env_steps_per_s(id, secs)?;
         println!(
             "{}",
-            json!({"bench": format!("env/{id}"), "steps_per_s": sps})
+            json!({"bench": format!("env/{id}"), "steps_per_s": sps, "steps_per_cpu_s": cpu_sps})
         );
     }
-    for id in ENV_IDS {
+    // The rollout benchmark needs a task (its policy configuration); envs without one are skipped.
+    for id in ENV_IDS.into_iter().filter(|id| {
+        dail_common::config::TASKS
+            .iter()
+            .any(|t| t.learner_env == *id)
+            && wanted(&format!("rollout/{id}"))
+    }) {
         let sps = rollout_steps_per_s(id, a.envs, secs)?;
         println!(
             "{}",
             json!({"bench": format!("rollout/{id}"), "envs": a.envs, "steps_per_s": sps})
         );
     }
-    for p in [1usize, 2] {
+    for p in [1usize, 2]
+        .into_iter()
+        .filter(|_| wanted("transport/ingest"))
+    {
         let (rows, frags, lost) = ingest(p, a.envs, a.fragment_steps, secs)?;
         println!(
             "{}",
@@ -52,16 +67,29 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn env_steps_per_s(id: &str, secs: f64) -> Result<f64> {
+/// CPU time this thread has used, in seconds (`CLOCK_THREAD_CPUTIME_ID`).
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Steps per second of wall time and per second of this thread's CPU time (the second is the
+/// per-core figure when other processes share the cores).
+fn env_steps_per_s(id: &str, secs: f64) -> Result<(f64, f64)> {
     let mut env = make_env(id)?;
     let spec = env.spec().clone();
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
     let mut obs = vec![0.0f32; spec.obs_dim];
     let mut act = vec![0.0f32; spec.action_space.dim()];
     env.reset(&mut rng, &mut obs);
-    let (mut steps, t0) = (0u64, Instant::now());
+    let (mut steps, t0, cpu0) = (0u64, Instant::now(), thread_cpu_seconds());
     while t0.elapsed().as_secs_f64() < secs {
-        for _ in 0..10_000 {
+        for _ in 0..1_000 {
             match &spec.action_space {
                 dail_actor::env::ActionSpace::Discrete(n) => act[0] = rng.gen_range(0..*n) as f32,
                 dail_actor::env::ActionSpace::Box { low, high } => {
@@ -75,9 +103,10 @@ fn env_steps_per_s(id: &str, secs: f64) -> Result<f64> {
                 env.reset(&mut rng, &mut obs);
             }
         }
-        steps += 10_000;
+        steps += 1_000;
     }
-    Ok(steps as f64 / t0.elapsed().as_secs_f64())
+    let (wall, cpu) = (t0.elapsed().as_secs_f64(), thread_cpu_seconds() - cpu0);
+    Ok((steps as f64 / wall, steps as f64 / cpu))
 }
 
 fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {

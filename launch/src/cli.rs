@@ -190,6 +190,9 @@ pub struct BenchArgs {
     /// Steps per env copy per fragment.
     #[arg(long, default_value_t = 256)]
     pub fragment_steps: usize,
+    /// Run only the benchmarks whose name contains this text (e.g. `env/Adroit`).
+    #[arg(long)]
+    pub only: Option<String>,
 }
 
 /// Arguments of the internal bench publisher.
