@@ -38,6 +38,10 @@
 //! hammer body `Object` followed by `mj_setConst` (so the model equals one compiled from the
 //! edited XML). The default is the nominal domain, which [`super::make_env`] builds.
 //!
+//! **Messages.** MuJoCo's warnings (an unstable simulation that it resets, say) go to the `log`
+//! crate, target `mujoco` (the `dail` binary's tracing subscriber shows them), instead of
+//! MuJoCo's own console and `MUJOCO_LOG.TXT` output.
+//!
 //! **Files.** The MJCF files and their meshes and textures are read from
 //! [`assets_dir`]: `$DAIL_ADROIT_ASSETS`, or `third_party/mujoco/adroit_hand` of this workspace,
 //! where `scripts/setup_mujoco.sh` puts them. Each file is compiled once per process; later envs
@@ -158,6 +162,11 @@ fn base_model(xml: &'static str, env: &'static str) -> Result<MjModel, EnvError>
         .get_or_init(|| Mutex::new(Vec::new()))
         .lock()
         .unwrap_or_else(|e| e.into_inner());
+    static LOG_HOOK: std::sync::Once = std::sync::Once::new();
+    // SAFETY: every use of MuJoCo in this process goes through this module, and the first one
+    // is this call, made under the cache lock before any model exists: no other thread uses
+    // MuJoCo while the hook is installed.
+    LOG_HOOK.call_once(|| unsafe { mujoco_rs::prelude::install_logging_hook() });
     if let Some((_, m)) = cache.iter().find(|(x, _)| *x == xml) {
         return Ok(m.clone());
     }
@@ -566,6 +575,21 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(matches!(err, EnvError::ModelLoad { .. }), "{err}");
         assert!(!err.to_string().contains('\n'), "{err}");
+    }
+
+    #[test]
+    fn mujoco_warnings_go_to_the_log_crate_not_to_a_file() {
+        use crate::env::Env;
+        let mut env = door::Door::new(&AdroitDomain::NOMINAL).unwrap();
+        let mut state = vec![0.0; env.spec().state_dim];
+        state[30] = 1e12; // qvel beyond MuJoCo's limit: it warns and resets the data.
+        state[60..].copy_from_slice(&[-0.25, 0.3, 0.3]);
+        let mut obs = [0.0f32; door::OBS_DIM];
+        env.set_state(&state, &mut obs).unwrap();
+        let r = env.step(&[0.0; door::ACT_DIM], &mut obs).unwrap();
+        assert!(r.reward.is_finite() && obs.iter().all(|v| v.is_finite()));
+        assert!(env.state()[..60].iter().all(|v| v.abs() < 1e3));
+        assert!(!std::path::Path::new("MUJOCO_LOG.TXT").exists());
     }
 
     #[test]
