@@ -81,7 +81,9 @@ fn main() -> ExitCode {
 fn init_logging(quiet: bool) {
     use std::io::IsTerminal;
     use tracing_subscriber::EnvFilter;
-    let default = if quiet { "warn" } else { "info" };
+    // MuJoCo's messages arrive through the log crate, target `mujoco`; its info messages (model
+    // compile times) are noise here, its warnings are not.
+    let default = if quiet { "warn" } else { "info,mujoco=warn" };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)

@@ -188,12 +188,7 @@ impl Algo {
         let rewards = match self {
             Algo::Trpo => batch.env_rewards.clone(),
             Algo::ConstReward(v) => vec![*v; n],
-            Algo::DailGan { gan, expert, gamma }
-            | Algo::Gail {
-                gan,
-                expert,
-                gamma,
-            } => {
+            Algo::DailGan { gan, expert, gamma } | Algo::Gail { gan, expert, gamma } => {
                 let learner = Transitions {
                     obs: &batch.obs,
                     actions: &batch.actions,
