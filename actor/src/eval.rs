@@ -1,12 +1,18 @@
-//! Deterministic evaluation: run a policy's mode (argmax / mean) for a number of episodes.
+//! Deterministic evaluation: run a policy's mode (argmax / mean) for a number of episodes, in a
+//! given domain (the learner domain of a run), with the success rate where the env reports one.
 
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use serde::{Deserialize, Serialize};
 
-use crate::env::{make_env, ActionSpace};
+use crate::env::{make_env_with, ActionSpace, AdroitDomain};
 use crate::error::ActorError;
 use crate::seeding::{purpose, stream};
+
+/// An episode counts as a success when the env's per-step success flag
+/// ([`crate::env::Env::info_success`]) is set on more than this many of its steps: the D4RL /
+/// mj_envs rule for the Adroit tasks ("goal achieved for more than 25 of the 200 steps").
+pub const SUCCESS_STEPS: usize = 25;
 
 /// Returns and lengths of evaluation episodes, with summary statistics.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -21,6 +27,13 @@ pub struct EvalResult {
     pub returns: Vec<f64>,
     /// Every episode's length.
     pub lengths: Vec<usize>,
+    /// Fraction of successful episodes (more than [`SUCCESS_STEPS`] steps with the success flag);
+    /// `None` for envs without a success flag (the classic-control ones).
+    #[serde(default)]
+    pub success_rate: Option<f64>,
+    /// Every episode's success flag (`None` as for `success_rate`).
+    #[serde(default)]
+    pub successes: Option<Vec<bool>>,
 }
 
 impl EvalResult {
@@ -35,55 +48,80 @@ impl EvalResult {
             episodes: returns.len(),
             returns,
             lengths,
+            success_rate: None,
+            successes: None,
         }
+    }
+
+    /// Adds every episode's success flag (one per episode).
+    pub fn with_successes(mut self, successes: Vec<bool>) -> Self {
+        debug_assert_eq!(successes.len(), self.episodes);
+        let n = successes.len().max(1) as f64;
+        self.success_rate = Some(successes.iter().filter(|&&s| s).count() as f64 / n);
+        self.successes = Some(successes);
+        self
     }
 }
 
-/// Runs `episodes` episodes of `env_id`, `choose(obs, action)` picking each action. Episode `e`
-/// resets from the evaluation stream `(seed, e)`, so two evaluations with the same seed see the
-/// same starts.
+/// Runs `episodes` episodes of `env_id` in `domain`, `choose(obs, action)` picking each action.
+/// Episode `e` resets from the evaluation stream `(seed, e)`, so two evaluations with the same
+/// seed see the same starts.
 fn run_episodes(
     env_id: &str,
+    domain: &AdroitDomain,
     episodes: usize,
     seed: u64,
     mut choose: impl FnMut(&[f32], &mut [f32]),
 ) -> Result<EvalResult, ActorError> {
-    let mut env = make_env(env_id)?;
+    let mut env = make_env_with(env_id, domain)?;
     let spec = env.spec().clone();
     let mut obs = vec![0.0f32; spec.obs_dim];
     let mut action = vec![0.0f32; spec.action_space.dim()];
     let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
+    let mut successes = Vec::with_capacity(episodes);
+    let mut reports_success = false;
     for e in 0..episodes {
         let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
         env.reset(&mut rng, &mut obs);
-        let (mut ret, mut len) = (0.0, 0);
+        let (mut ret, mut len, mut ok_steps) = (0.0, 0, 0);
         loop {
             choose(&obs, &mut action);
             let step = env.step(&action, &mut obs)?;
             ret += step.reward;
             len += 1;
+            if let Some(ok) = env.info_success() {
+                reports_success = true;
+                ok_steps += usize::from(ok);
+            }
             if step.terminated || step.truncated {
                 break;
             }
         }
         returns.push(ret);
         lengths.push(len);
+        successes.push(ok_steps > SUCCESS_STEPS);
     }
-    Ok(EvalResult::from_episodes(returns, lengths))
+    let r = EvalResult::from_episodes(returns, lengths);
+    Ok(if reports_success {
+        r.with_successes(successes)
+    } else {
+        r
+    })
 }
 
-/// Runs `episodes` episodes of `env_id` with deterministic actions (argmax / mean).
+/// Runs `episodes` episodes of `env_id` in `domain` with deterministic actions (argmax / mean).
 pub fn evaluate(
     policy: &Policy,
     norm: &ObsNormalizer,
     env_id: &str,
+    domain: &AdroitDomain,
     episodes: usize,
     seed: u64,
 ) -> Result<EvalResult, ActorError> {
     let mut nobs = vec![0.0f32; policy.obs_dim()];
     let mut logp = [0.0f32];
     let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
-    run_episodes(env_id, episodes, seed, |obs, action| {
+    run_episodes(env_id, domain, episodes, seed, |obs, action| {
         norm.apply(obs, &mut nobs);
         policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
     })
@@ -106,13 +144,14 @@ pub fn trace(
     policy: &Policy,
     norm: &ObsNormalizer,
     env_id: &str,
+    domain: &AdroitDomain,
     seed: u64,
 ) -> Result<Trace, ActorError> {
     let mut nobs = vec![0.0f32; policy.obs_dim()];
     let mut logp = [0.0f32];
     let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
     let (mut observations, mut actions) = (vec![], vec![]);
-    let r = run_episodes(env_id, 1, seed, |obs, action| {
+    let r = run_episodes(env_id, domain, 1, seed, |obs, action| {
         norm.apply(obs, &mut nobs);
         policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
         observations.push(obs.to_vec());
@@ -125,13 +164,18 @@ pub fn trace(
     })
 }
 
-/// Runs `episodes` episodes of `env_id` with uniformly random actions (the random-policy
-/// control), from the same evaluation starts as [`evaluate`].
-pub fn evaluate_random(env_id: &str, episodes: usize, seed: u64) -> Result<EvalResult, ActorError> {
+/// Runs `episodes` episodes of `env_id` in `domain` with uniformly random actions (the
+/// random-policy control), from the same evaluation starts as [`evaluate`].
+pub fn evaluate_random(
+    env_id: &str,
+    domain: &AdroitDomain,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalResult, ActorError> {
     use rand::Rng;
-    let space = make_env(env_id)?.spec().action_space.clone();
+    let space = crate::env::env_spec(env_id)?.action_space;
     let mut act_rng = stream(seed, u64::MAX, purpose::ACTION, 1);
-    run_episodes(env_id, episodes, seed, |_, action| match &space {
+    run_episodes(env_id, domain, episodes, seed, |_, action| match &space {
         ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
         ActionSpace::Box { low, high } => {
             for (j, a) in action.iter_mut().enumerate() {
@@ -153,12 +197,40 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let policy = crate::policy_for(&cfg, &spec, &mut rng);
         let norm = ObsNormalizer::identity(spec.obs_dim);
-        let t = trace(&policy, &norm, "Pendulum-v1", 7).unwrap();
-        let e = evaluate(&policy, &norm, "Pendulum-v1", 1, 7).unwrap();
+        let nominal = AdroitDomain::NOMINAL;
+        let t = trace(&policy, &norm, "Pendulum-v1", &nominal, 7).unwrap();
+        let e = evaluate(&policy, &norm, "Pendulum-v1", &nominal, 1, 7).unwrap();
+        assert_eq!(e.success_rate, None, "Pendulum has no success flag");
         assert_eq!(t.episode_return, e.mean);
         assert_eq!(t.observations.len(), e.lengths[0]);
         assert_eq!(t.actions.len(), e.lengths[0]);
         assert_eq!(t.observations[0].len(), 3);
         assert_eq!(t.actions[0].len(), 1);
+    }
+
+    /// The Adroit tasks report a success rate; a do-nothing policy never opens the door, and
+    /// the evaluation runs in the domain it is given (the friction changes the returns).
+    #[test]
+    fn adroit_evaluations_report_success_in_their_domain() {
+        let cfg = dail_common::config::Config::for_task("door").unwrap();
+        let spec = crate::env::env_spec("AdroitHandDoor-v1").unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let policy = crate::policy_for(&cfg, &spec, &mut rng);
+        let norm = ObsNormalizer::identity(spec.obs_dim);
+        let nominal = evaluate(&policy, &norm, spec.id, &AdroitDomain::NOMINAL, 2, 1).unwrap();
+        assert_eq!(nominal.success_rate, Some(0.0));
+        assert_eq!(nominal.successes, Some(vec![false, false]));
+        assert_eq!(nominal.lengths, [200, 200]);
+        let r = evaluate_random(spec.id, &crate::learner_domain(&cfg), 2, 1).unwrap();
+        assert_eq!(r.success_rate, Some(0.0));
+        let shifted = evaluate(&policy, &norm, spec.id, &crate::learner_domain(&cfg), 2, 1);
+        assert!(shifted.unwrap().success_rate.is_some());
+    }
+
+    #[test]
+    fn success_rate_counts_episodes() {
+        let r = EvalResult::from_episodes(vec![1.0, 2.0, 3.0, 4.0], vec![200; 4])
+            .with_successes(vec![true, false, true, true]);
+        assert_eq!(r.success_rate, Some(0.75));
     }
 }

@@ -22,7 +22,18 @@ use dail_common::transport::TransportSpec;
 
 pub use error::ActorError;
 
-use crate::env::{env_spec, ActionSpace, EnvSpec};
+use crate::env::{env_spec, ActionSpace, AdroitDomain, EnvSpec};
+
+/// The physics of a run's learner domain (`[learner_domain]`): every env an actor steps and
+/// every evaluation is built with it.
+pub fn learner_domain(cfg: &Config) -> AdroitDomain {
+    (&cfg.learner_domain).into()
+}
+
+/// The physics of a run's expert domain (`[expert_domain]`), where demonstrations come from.
+pub fn expert_domain(cfg: &Config) -> AdroitDomain {
+    (&cfg.expert_domain).into()
+}
 
 /// The action head matching an env's action space.
 pub fn action_head(spec: &EnvSpec) -> ActionHead {

@@ -20,10 +20,10 @@ use dail_common::wire::{run_tag, ActorState, Heartbeat, RowLayout, LAYOUT_VERSIO
 use iceoryx2::prelude::Service;
 use rand::rngs::StdRng;
 
-use crate::env::{make_env, Env, EnvSpec};
+use crate::env::{make_env_with, Env, EnvSpec};
 use crate::error::ActorError;
 use crate::seeding::{purpose, stream};
-use crate::{policy_for, transport_spec};
+use crate::{learner_domain, policy_for, transport_spec};
 
 /// What one call of [`ActorWorker::poll`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,8 +109,9 @@ impl<S: Service> ActorWorker<S> {
         let k = cfg.actor.envs_per_actor;
         let mut envs = Vec::with_capacity(k);
         let mut env_rngs = Vec::with_capacity(k);
+        let domain = learner_domain(cfg);
         for i in 0..k {
-            envs.push(make_env(cfg.env_id())?);
+            envs.push(make_env_with(cfg.env_id(), &domain)?);
             env_rngs.push(stream(cfg.seed, actor_id as u64, purpose::ENV, i as u64));
         }
         let spec = envs[0].spec().clone();

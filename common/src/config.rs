@@ -19,8 +19,9 @@ use crate::error::CommonError;
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Task (expert domain → learner domain): `pendulum-acrobot`, `pendulum-cartpole`,
-    /// `acrobot-cartpole`, `acrobot-pendulum`, or a single domain `cartpole`, `acrobot`,
-    /// `pendulum`.
+    /// `acrobot-cartpole`, `acrobot-pendulum`, a single domain `cartpole`, `acrobot`,
+    /// `pendulum`, or an Adroit task `door`, `hammer` (the same environment in both domains, the
+    /// learner's physics shifted by `[learner_domain]`).
     pub task: String,
     /// Algorithm (see [`ALGOS`]): `trpo` (true reward, upper bound), `dail-gan`, `gail`
     /// (same-domain, learner-domain demos), `bc` (learner-domain demos), `const-reward` (TRPO on
@@ -30,6 +31,15 @@ pub struct Config {
     pub seed: u64,
     /// Number of actor processes.
     pub actors: usize,
+    /// Physical parameters of the expert domain, where the demonstrations come from (`dail
+    /// demos`). Adroit tasks only; unset keys keep the model file's values.
+    pub expert_domain: DomainConfig,
+    /// Physical parameters of the learner domain: every env the actors step and every
+    /// evaluation (training-time, final, `dail eval`, `dail render`) is built with them. Adroit
+    /// tasks only; the `door` and `hammer` defaults set the shifts of the paper's § 5.2 (to
+    /// train in the nominal domain instead, set the model file's value: friction 1, mass
+    /// 0.253442).
+    pub learner_domain: DomainConfig,
     /// Training length, evaluation and stopping.
     pub run: RunConfig,
     /// Rollout workers.
@@ -53,6 +63,61 @@ pub struct Config {
     pub transport: TransportConfig,
     /// What `dail train` does when a child process dies.
     pub supervision: SupervisionConfig,
+}
+
+/// Physical parameters of one domain of the MuJoCo Adroit tasks (the classic-control
+/// environments have none). An unset key keeps the value of the model file (gymnasium-robotics'
+/// nominal domain).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DomainConfig {
+    /// AdroitHandDoor-v1 only: friction coefficients (slide, spin and roll, all set to this
+    /// value) of the door panel geom, the box of body `door` (1 in `adroit_door.xml`). The Door
+    /// learner domain uses 4.
+    pub door_panel_friction: Option<f64>,
+    /// AdroitHandHammer-v1 only: mass in kg of the hammer body `Object` (0.253442 in
+    /// `adroit_hammer.xml`; inertia unchanged), followed by `mj_setConst`. The Hammer learner
+    /// domain uses 1.
+    pub hammer_object_mass: Option<f64>,
+}
+
+impl DomainConfig {
+    /// Whether no parameter is shifted.
+    pub fn is_nominal(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Checks the values against the environment `env_id` of this domain; `key` names the
+    /// section in the error.
+    fn validate(&self, key: &str, env_id: &str) -> Result<(), String> {
+        for (name, v, env) in [
+            ("door_panel_friction", self.door_panel_friction, DOOR_ENV),
+            ("hammer_object_mass", self.hammer_object_mass, HAMMER_ENV),
+        ] {
+            let Some(v) = v else { continue };
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!(
+                    "`{key}.{name}` must be finite and positive, got {v}"
+                ));
+            }
+            if env_id != env {
+                return Err(format!(
+                    "`{key}.{name}` applies to {env} only, this domain is {env_id}"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Gymnasium id of the Adroit door task.
+pub const DOOR_ENV: &str = "AdroitHandDoor-v1";
+/// Gymnasium id of the Adroit hammer task.
+pub const HAMMER_ENV: &str = "AdroitHandHammer-v1";
+
+/// Whether `env_id` is one of the MuJoCo Adroit tasks.
+pub fn is_adroit(env_id: &str) -> bool {
+    env_id == DOOR_ENV || env_id == HAMMER_ENV
 }
 
 /// Training length, evaluation and stopping rule.
@@ -146,9 +211,13 @@ pub struct TrpoConfig {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DemosConfig {
-    /// Expert-domain demonstrations (DAIL-GAN). Empty: `demos/<expert env>.npz`.
+    /// Expert-domain demonstrations (DAIL-GAN). Empty: `demos/<expert env>.npz`, for the Adroit
+    /// tasks `third_party/demos/<door|hammer>.npz` (derived from the DAPG data, not committed:
+    /// `dail demos --env door` / `--env hammer` makes them).
     pub expert: String,
-    /// Learner-domain demonstrations (GAIL, BC). Empty: `demos/<learner env>.npz`.
+    /// Learner-domain demonstrations (GAIL, BC). Empty: as `expert`, by the learner env (for
+    /// the Adroit tasks the same nominal-domain file: no demonstrations exist in the shifted
+    /// domain).
     pub learner: String,
     /// Use only the first this many episodes of a file (0: all).
     pub max_episodes: usize,
@@ -191,13 +260,28 @@ impl Default for BcConfig {
     }
 }
 
-/// The default demo file of an environment: `demos/<short name>.npz`.
-pub fn default_demo_path(env_id: &str) -> String {
-    let short = TASKS
+/// The short name of an environment: the single-domain task that has it in both domains
+/// (`cartpole`, `door`, …), else the id itself.
+pub fn env_short_name(env_id: &str) -> &str {
+    TASKS
         .iter()
         .find(|t| t.expert_env == env_id && t.learner_env == env_id)
-        .map_or(env_id, |t| t.name);
-    format!("demos/{short}.npz")
+        .map_or(env_id, |t| t.name)
+}
+
+/// Folder of the Adroit demonstration sets that `dail demos` derives from the DAPG data
+/// (git-ignored: the DAPG data is not redistributed with this repository).
+pub const ADROIT_DEMO_DIR: &str = "third_party/demos";
+
+/// The default demo file of an environment: `demos/<short name>.npz` (committed), or
+/// `third_party/demos/<short name>.npz` for the Adroit tasks (made by `dail demos`).
+pub fn default_demo_path(env_id: &str) -> String {
+    let short = env_short_name(env_id);
+    if is_adroit(env_id) {
+        format!("{ADROIT_DEMO_DIR}/{short}.npz")
+    } else {
+        format!("demos/{short}.npz")
+    }
 }
 
 /// Restart policy of `dail train` (a learner that fails during start-up is never restarted:
@@ -243,6 +327,8 @@ impl Default for Config {
             algo: "trpo".into(),
             seed: 0,
             actors: 2,
+            expert_domain: DomainConfig::default(),
+            learner_domain: DomainConfig::default(),
             run: RunConfig::default(),
             actor: ActorConfig::default(),
             policy: PolicyConfig::default(),
@@ -337,8 +423,9 @@ pub struct Task {
     pub learner_env: &'static str,
 }
 
-/// Tasks this build knows (paper §5.1.1, plus single-domain tasks and `acrobot-pendulum`).
-pub const TASKS: [Task; 7] = [
+/// Tasks this build knows (paper §5.1.1, plus single-domain tasks and `acrobot-pendulum`; §5.2's
+/// Door → Door and Hammer → Hammer, whose learner domain differs by `[learner_domain]`).
+pub const TASKS: [Task; 9] = [
     Task {
         name: "cartpole",
         expert_env: "CartPole-v1",
@@ -374,7 +461,26 @@ pub const TASKS: [Task; 7] = [
         expert_env: "Acrobot-v1",
         learner_env: "Pendulum-v1",
     },
+    Task {
+        name: "door",
+        expert_env: DOOR_ENV,
+        learner_env: DOOR_ENV,
+    },
+    Task {
+        name: "hammer",
+        expert_env: HAMMER_ENV,
+        learner_env: HAMMER_ENV,
+    },
 ];
+
+/// TRPO's default budget on the Adroit tasks (env steps): 250 updates of 8000 steps, about
+/// 10 minutes of env time on two free cores (≈ 4.5k steps/s per core).
+pub const ADROIT_TRPO_STEPS: u64 = 2_000_000;
+/// The imitation algorithms' (and controls') default budget on the Adroit tasks: 125 updates of
+/// 8000 steps, about 5 minutes of env time on two free cores, five times the classic-control
+/// budget for 5–10 times the observation and action sizes, small enough for 5 seeds × methods
+/// on this machine.
+pub const ADROIT_IMITATION_STEPS: u64 = 1_000_000;
 
 /// Algorithms this build knows.
 pub const ALGOS: [&str; 6] = ["trpo", "dail-gan", "gail", "bc", "const-reward", "random"];
@@ -390,7 +496,8 @@ pub fn task(name: &str) -> Result<Task, CommonError> {
 
 impl Config {
     /// The defaults tuned for `task` (before any user file is applied): TRPO settings and the
-    /// solved threshold follow the learner-domain environment.
+    /// solved threshold follow the learner-domain environment; the Adroit tasks also get their
+    /// learner-domain shift and Table 2's high-dimensional DAIL-GAN sizes.
     pub fn for_task(name: &str) -> Result<Self, CommonError> {
         let t = task(name)?;
         let mut c = Config {
@@ -406,25 +513,74 @@ impl Config {
                 c.trpo.batch_steps = 2048;
                 c.run.target_return = Some(-100.0);
             }
-            _ => {
+            "Pendulum-v1" => {
                 c.trpo.batch_steps = 2048;
                 c.trpo.gamma = 0.9;
                 c.trpo.gae_lambda = 0.95;
                 c.run.target_return = Some(-200.0);
             }
+            env => {
+                debug_assert!(is_adroit(env), "{env}");
+                c.adroit_defaults(env);
+            }
         }
         Ok(c)
     }
 
+    /// The Adroit defaults (Door, Hammer: 39 / 46 observations, 28 / 26 actions in [−1, 1],
+    /// 200-step episodes that never terminate).
+    ///
+    /// * Domain shift (§ 5.2): the Door learner domain has panel friction 4, the Hammer
+    ///   learner domain a hammer of 1 kg; the expert domain is nominal.
+    /// * TRPO as DAPG's NPG baseline (mjrl): policy 32-32 tanh, γ 0.995, GAE λ 0.97, a trust
+    ///   region of 0.025 (mjrl's normalised step 0.05 bounds ½·ΔθᵀFΔθ by 0.025), 8000 steps
+    ///   (40 episodes) per update; initial log std −0.5 (std 0.61: at std 1 a third of the
+    ///   28 actions would be clipped by the env on every step).
+    /// * No solved threshold: the shaped return has no agreed "solved" value, and success is
+    ///   what matters; TRPO trains for `run.total_env_steps` (2M steps).
+    /// * Evaluations cost env time the actors wait for (a 200-step episode is ≈ 45 ms): 10
+    ///   episodes every 50k steps during training.
+    /// * `[dail_gan]` and `[gail]` get Table 2's high-dimensional sizes (F 128-128-64,
+    ///   G 128-64, D 128-64).
+    fn adroit_defaults(&mut self, env: &str) {
+        if env == DOOR_ENV {
+            self.learner_domain.door_panel_friction = Some(4.0);
+        } else {
+            self.learner_domain.hammer_object_mass = Some(1.0);
+        }
+        self.policy.hidden = vec![32, 32];
+        self.policy.value_hidden = vec![64, 64];
+        self.policy.log_std_init = -0.5;
+        self.trpo.batch_steps = 8000;
+        self.trpo.gamma = 0.995;
+        self.trpo.gae_lambda = 0.97;
+        self.trpo.max_kl = 0.025;
+        self.run.target_return = None;
+        self.run.total_env_steps = ADROIT_TRPO_STEPS;
+        self.run.eval_every_steps = 50_000;
+        self.run.eval_episodes = 10;
+        let high = DailGanConfig::high_dim();
+        self.dail_gan = high.clone();
+        self.gail.feature_hidden = high.feature_hidden;
+        self.gail.feature_dim = high.feature_dim;
+        self.gail.generator_hidden = high.generator_hidden;
+        self.gail.discriminator_hidden = high.discriminator_hidden;
+    }
+
     /// The defaults for `task` and `algo`: imitation algorithms and the controls train for a
-    /// fixed budget of 200k env steps and never stop early on the environment's return (that
-    /// would select them by the reward they must not see); `trpo` stops at the solved threshold.
+    /// fixed budget (200k env steps; 1M on the Adroit tasks) and never stop early on the
+    /// environment's return (that would select them by the reward they must not see); `trpo`
+    /// stops at the solved threshold (none on Adroit: 2M steps).
     pub fn for_task_algo(task: &str, algo: &str) -> Result<Self, CommonError> {
         let mut c = Self::for_task(task)?;
         c.algo = algo.to_string();
         if algo != "trpo" {
             c.run.target_return = None;
-            c.run.total_env_steps = 200_000;
+            c.run.total_env_steps = if is_adroit(c.env_id()) {
+                ADROIT_IMITATION_STEPS
+            } else {
+                200_000
+            };
         }
         Ok(c)
     }
@@ -584,6 +740,18 @@ impl Config {
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");
         }
+        let t = self.task_spec();
+        for (key, d, env) in [
+            ("expert_domain", &self.expert_domain, t.expert_env),
+            ("learner_domain", &self.learner_domain, t.learner_env),
+        ] {
+            if let Err(e) = d.validate(key, env) {
+                return Err(CommonError::Config {
+                    origin: "config".into(),
+                    msg: e,
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -668,6 +836,63 @@ mod tests {
         assert!(e.to_string().contains("actors"), "{e}");
         let e = Config::from_toml_str("task = \"walker\"\n", "x", "cartpole").unwrap_err();
         assert!(e.to_string().contains("walker"), "{e}");
+    }
+
+    #[test]
+    fn adroit_tasks_shift_the_learner_domain_only() {
+        let c = Config::for_task_algo("door", "dail-gan").unwrap();
+        assert_eq!(c.env_id(), DOOR_ENV);
+        assert_eq!(c.learner_domain.door_panel_friction, Some(4.0));
+        assert!(c.expert_domain.is_nominal());
+        assert_eq!(c.dail_gan, DailGanConfig::high_dim());
+        assert_eq!(c.run.total_env_steps, ADROIT_IMITATION_STEPS);
+        assert_eq!(c.run.target_return, None);
+        let h = Config::for_task("hammer").unwrap();
+        assert_eq!(h.learner_domain.hammer_object_mass, Some(1.0));
+        assert_eq!(h.learner_domain.door_panel_friction, None);
+        assert_eq!(h.run.total_env_steps, ADROIT_TRPO_STEPS);
+        assert_eq!(
+            default_demo_path(HAMMER_ENV),
+            "third_party/demos/hammer.npz"
+        );
+        assert_eq!(default_demo_path("Pendulum-v1"), "demos/pendulum.npz");
+    }
+
+    #[test]
+    fn a_domain_shift_must_fit_its_environment() {
+        let e = Config::from_toml_str(
+            "task = \"hammer\"\n[learner_domain]\ndoor_panel_friction = 2.0\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("learner_domain.door_panel_friction"),
+            "{e}"
+        );
+        let e = Config::from_toml_str(
+            "task = \"cartpole\"\n[expert_domain]\nhammer_object_mass = 2.0\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("AdroitHandHammer-v1 only"), "{e}");
+        let e = Config::from_toml_str(
+            "task = \"door\"\n[learner_domain]\ndoor_panel_friction = -1.0\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("positive"), "{e}");
+        // Back to the nominal domain: the key left out of a file keeps the task default, so
+        // a user says so by a value equal to the model file's.
+        let c = Config::from_toml_str(
+            "task = \"door\"\n[learner_domain]\ndoor_panel_friction = 1.0\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap();
+        assert_eq!(c.learner_domain.door_panel_friction, Some(1.0));
     }
 
     #[test]

@@ -114,8 +114,9 @@ pub enum EnvCommand {
 /// Arguments of `dail train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task: cartpole, acrobot, pendulum (single domain) or EXPERT-LEARNER: pendulum-acrobot,
-    /// pendulum-cartpole, acrobot-cartpole, acrobot-pendulum.
+    /// Task: cartpole, acrobot, pendulum (single domain), EXPERT-LEARNER: pendulum-acrobot,
+    /// pendulum-cartpole, acrobot-cartpole, acrobot-pendulum, or door, hammer (Adroit; the
+    /// learner domain's physics shifted).
     #[arg(long)]
     pub task: Option<String>,
     /// Algorithm: trpo, dail-gan, gail, bc, const-reward, random.
@@ -170,7 +171,8 @@ pub struct ConfigArgs {
     /// Task (see `dail train --help`); default cartpole.
     #[arg(long, conflicts_with = "all")]
     pub task: Option<String>,
-    /// Algorithm (default: trpo for a single-domain task, dail-gan for a cross-domain one).
+    /// Algorithm (default: trpo for a single-domain task, dail-gan for a cross-domain one and
+    /// for door and hammer, whose learner domain has shifted physics).
     #[arg(long, conflicts_with = "all")]
     pub algo: Option<String>,
     /// Write DIR/TASK.toml for every task of this build instead of printing one.

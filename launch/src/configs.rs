@@ -10,14 +10,18 @@ use dail_common::config_doc::documented_toml;
 use crate::cli::ConfigArgs;
 
 /// The algorithm a task's config file is written for: `trpo` when expert and learner domain
-/// are the same environment, `dail-gan` when they differ.
+/// are the same (environment and physics), `dail-gan` when they differ (another environment,
+/// or the Adroit tasks' shifted physics).
 pub fn default_algo(task_name: &str) -> Result<&'static str> {
     let t = task(task_name)?;
-    Ok(if t.expert_env == t.learner_env {
-        "trpo"
-    } else {
-        "dail-gan"
-    })
+    let c = Config::for_task(task_name)?;
+    Ok(
+        if t.expert_env == t.learner_env && c.expert_domain == c.learner_domain {
+            "trpo"
+        } else {
+            "dail-gan"
+        },
+    )
 }
 
 /// The documented default config of `task` and `algo`.

@@ -582,7 +582,13 @@ pub fn trace(run: &Path, demos: Option<&Path>, out: &Path) -> Result<()> {
     if cfg.algo == "random" {
         bail!("--trace needs a trained policy; algo random acts uniformly at random");
     }
-    let t = dail_actor::eval::trace(&policy, &norm, cfg.env_id(), final_eval_seed(cfg.seed))?;
+    let t = dail_actor::eval::trace(
+        &policy,
+        &norm,
+        cfg.env_id(),
+        &dail_actor::learner_domain(&cfg),
+        final_eval_seed(cfg.seed),
+    )?;
     let demo_path = demos.map_or_else(|| PathBuf::from(&cfg.demos.expert), Path::to_path_buf);
     let spec = env_spec(cfg.expert_env_id())?;
     let expect = DemoExpectation {

@@ -105,6 +105,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         &policy,
         &norm,
         cfg.env_id(),
+        &dail_actor::learner_domain(&cfg),
         a.episodes,
         final_eval_seed(cfg.seed),
     )?;
@@ -119,11 +120,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         "eval_mean": r.mean,
         "eval_std": r.std,
         "eval_episodes": r.episodes,
+        "eval_success_rate": r.success_rate,
         "policy_version": version,
     });
     let mut full = out.clone();
     full["returns"] = json!(r.returns);
     full["lengths"] = json!(r.lengths);
+    if let Some(s) = &r.successes {
+        full["successes"] = json!(s);
+    }
     full["command"] = json!(format!(
         "dail eval --run {} --episodes {}",
         a.run.display(),
@@ -138,8 +143,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         println!("{out}");
     } else {
         println!(
-            "{} {} seed {}: {:.2} ± {:.2} over {} deterministic episodes",
-            cfg.task, cfg.algo, cfg.seed, r.mean, r.std, r.episodes
+            "{} {} seed {}: {:.2} ± {:.2}{} over {} deterministic episodes",
+            cfg.task,
+            cfg.algo,
+            cfg.seed,
+            r.mean,
+            r.std,
+            r.success_rate
+                .map_or(String::new(), |s| format!(", success {:.0} %", 100.0 * s)),
+            r.episodes
         );
     }
     Ok(())
@@ -154,13 +166,17 @@ fn eval_markdown(e: &serde_json::Value) -> String {
         .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
         .unwrap_or_default();
     let mean_len = lengths.iter().sum::<f64>() / lengths.len().max(1) as f64;
+    let success = e["eval_success_rate"]
+        .as_f64()
+        .map_or("—".to_string(), |s| format!("{:.0} %", 100.0 * s));
     format!(
         "# Evaluation: {task} · {algo} · seed {seed}\n\n\
          Deterministic actions (argmax / mean) in the learner domain, from the same starts as the\n\
-         run's final evaluation. Command: `{cmd}`.\n\n\
-         | task | algo | seed | episodes | mean return | std | mean length | policy version | env steps |\n\
-         |---|---|---|---|---|---|---|---|---|\n\
-         | {task} | {algo} | {seed} | {episodes} | {mean} | {std} | {mean_len:.1} | {version} | {steps} |\n",
+         run's final evaluation. Command: `{cmd}`. Success: the env's success flag on more than\n\
+         25 steps of an episode (D4RL; — for envs without one).\n\n\
+         | task | algo | seed | episodes | mean return | std | success | mean length | policy version | env steps |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n\
+         | {task} | {algo} | {seed} | {episodes} | {mean} | {std} | {success} | {mean_len:.1} | {version} | {steps} |\n",
         task = e["task"].as_str().unwrap_or("?"),
         algo = e["algo"].as_str().unwrap_or("?"),
         seed = int("seed"),

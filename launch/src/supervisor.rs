@@ -566,12 +566,15 @@ fn print_summary(summary: &Summary, quiet: bool) -> Result<()> {
         return Ok(());
     }
     eprint(&format!(
-        "dail: {} {} seed {}: eval {:.2} ± {:.2} over {} episodes after {} env steps in {:.1} s",
+        "dail: {} {} seed {}: eval {:.2} ± {:.2}{} over {} episodes after {} env steps in {:.1} s",
         summary.task,
         summary.algo,
         summary.seed,
         summary.eval_mean,
         summary.eval_std,
+        summary
+            .eval_success_rate
+            .map_or(String::new(), |s| format!(", success {:.0} %", 100.0 * s)),
         summary.eval_episodes,
         summary.env_steps_trained,
         summary.wall_seconds

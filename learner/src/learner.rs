@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use dail_actor::env::{env_spec, EnvSpec};
 use dail_actor::eval::{evaluate, evaluate_random, EvalResult};
 use dail_actor::seeding::{mix, stream};
-use dail_actor::{policy_for, transport_spec};
+use dail_actor::{learner_domain, policy_for, transport_spec};
 use dail_common::config::Config;
 use dail_common::nn::Mlp;
 use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
@@ -522,6 +522,9 @@ impl<S: Service> Learner<S> {
         if let Some(r) = &eval {
             rec["charts/eval_return"] = json!(r.mean);
             rec["charts/eval_return_std"] = json!(r.std);
+            if let Some(sr) = r.success_rate {
+                rec["charts/eval_success_rate"] = json!(sr);
+            }
         }
         self.metrics.write(&rec)?;
         // The user-facing progress (bar or periodic lines) is drawn by `dail train` from
@@ -726,13 +729,15 @@ impl<S: Service> Learner<S> {
     /// Deterministic evaluation of the current policy with the current normaliser (uniform
     /// random actions for `--algo random`).
     pub fn evaluate(&self, episodes: usize, seed: u64) -> Result<EvalResult, LearnerError> {
+        let domain = learner_domain(&self.cfg);
         if let Algo::Random = self.algo {
-            return Ok(evaluate_random(self.cfg.env_id(), episodes, seed)?);
+            return Ok(evaluate_random(self.cfg.env_id(), &domain, episodes, seed)?);
         }
         Ok(evaluate(
             &self.trpo.policy,
             &self.norm,
             self.cfg.env_id(),
+            &domain,
             episodes,
             seed,
         )?)
@@ -779,6 +784,7 @@ impl<S: Service> Learner<S> {
             eval_mean: eval.mean,
             eval_std: eval.std,
             eval_episodes: eval.episodes,
+            eval_success_rate: eval.success_rate,
             updates: self.counters.updates,
             reached_target: self.reached.is_some(),
             env_steps_to_target: self.reached.map(|r| r.0),
@@ -789,10 +795,12 @@ impl<S: Service> Learner<S> {
         };
         write_json(&self.run_dir.join(SUMMARY_FILE), &summary)?;
         tracing::info!(
-            "final eval over {} episodes: {:.2} ± {:.2}",
+            "final eval over {} episodes: {:.2} ± {:.2}{}",
             eval.episodes,
             eval.mean,
-            eval.std
+            eval.std,
+            eval.success_rate
+                .map_or(String::new(), |s| format!(", success {:.0} %", 100.0 * s))
         );
         Ok(summary)
     }

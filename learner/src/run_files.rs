@@ -161,6 +161,10 @@ pub struct Summary {
     pub eval_std: f64,
     /// Final deterministic evaluation: episodes.
     pub eval_episodes: usize,
+    /// Final deterministic evaluation: fraction of successful episodes (the env's success flag
+    /// on more than 25 steps, the D4RL rule); `null` for envs without a success flag.
+    #[serde(default)]
+    pub eval_success_rate: Option<f64>,
     /// Policy updates done.
     pub updates: u64,
     /// Whether a training-time evaluation reached `run.target_return`.

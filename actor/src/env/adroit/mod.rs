@@ -98,6 +98,39 @@ impl AdroitDomain {
     }
 }
 
+/// In words: `nominal domain`, `door panel friction 4`, `hammer mass 1 kg`.
+impl std::fmt::Display for AdroitDomain {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts = vec![];
+        if let Some(v) = self.door_panel_friction {
+            parts.push(format!("door panel friction {v}"));
+        }
+        if let Some(v) = self.hammer_object_mass {
+            parts.push(format!("hammer mass {v} kg"));
+        }
+        if parts.is_empty() {
+            write!(f, "nominal domain")
+        } else {
+            write!(f, "{}", parts.join(", "))
+        }
+    }
+}
+
+/// A run config's domain section (`[expert_domain]`, `[learner_domain]`), which mirrors this
+/// type field for field (`dail-common` cannot name it).
+impl From<&dail_common::config::DomainConfig> for AdroitDomain {
+    fn from(d: &dail_common::config::DomainConfig) -> Self {
+        let dail_common::config::DomainConfig {
+            door_panel_friction,
+            hammer_object_mass,
+        } = *d;
+        Self {
+            door_panel_friction,
+            hammer_object_mass,
+        }
+    }
+}
+
 /// The folder the Adroit MJCF files are read from: `$DAIL_ADROIT_ASSETS` when set, else
 /// `third_party/mujoco/adroit_hand` of this workspace (filled by `scripts/setup_mujoco.sh`).
 pub fn assets_dir() -> PathBuf {
@@ -595,6 +628,12 @@ mod tests {
     #[test]
     fn nominal_domain_is_default() {
         assert!(AdroitDomain::default().is_nominal());
+        assert_eq!(AdroitDomain::NOMINAL.to_string(), "nominal domain");
+        let door = AdroitDomain::from(&dail_common::config::DomainConfig {
+            door_panel_friction: Some(4.0),
+            hammer_object_mass: None,
+        });
+        assert_eq!(door.to_string(), "door panel friction 4");
         assert!(!AdroitDomain {
             door_panel_friction: Some(4.0),
             ..Default::default()
