@@ -16,6 +16,11 @@
 //!
 //! Evaluation uses the mean action; exploration adds `exp(log_std) * N(0, I)`. The environment
 //! clips the action to [−1, 1].
+//!
+//! [`DoorHumanDemos`] reads the 25 human demonstrations of the Door task
+//! (`door_human_demos.npz`): the recorded observations, actions and rewards (concatenated,
+//! with episode offsets) and each demonstration's initial state (`init_qpos_reconstructed`,
+//! `init_qvel`, `init_door_body_pos`, float64).
 
 use std::fs::File;
 use std::io::BufReader;
@@ -258,6 +263,144 @@ impl DapgPolicy {
     }
 }
 
+/// File name of the Door human demonstrations in [`shared_adroit_dir`].
+pub const DOOR_HUMAN_DEMOS: &str = "door_human_demos.npz";
+/// File name of the Door expert policy in [`shared_adroit_dir`].
+pub const DOOR_EXPERT_POLICY: &str = "door_expert_policy.npz";
+/// File name of the Hammer expert policy in [`shared_adroit_dir`].
+pub const HAMMER_EXPERT_POLICY: &str = "hammer_expert_policy.npz";
+
+/// The DAPG human demonstrations of AdroitHandDoor (`door_human_demos.npz`; layout in
+/// `shared/data/adroit/README.md`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DoorHumanDemos {
+    /// Observation length (39).
+    pub obs_dim: usize,
+    /// Action length (28).
+    pub act_dim: usize,
+    /// Recorded observations, row-major; `obs[t]` is the observation before `actions[t]`.
+    pub observations: Vec<f32>,
+    /// Recorded actions, row-major, as recorded (some lie outside [−1, 1]; the env clips them).
+    pub actions: Vec<f32>,
+    /// Recorded v0 rewards.
+    pub rewards: Vec<f32>,
+    /// First row of each demonstration.
+    pub episode_starts: Vec<usize>,
+    /// Steps of each demonstration.
+    pub episode_lengths: Vec<usize>,
+    /// Initial qpos of each demonstration, consistent with its first observation (30 values).
+    pub init_qpos: Vec<[f64; 30]>,
+    /// Initial qvel of each demonstration (30 values).
+    pub init_qvel: Vec<[f64; 30]>,
+    /// `body_pos` of body `frame` (the door's randomised position) of each demonstration.
+    pub init_door_body_pos: Vec<[f64; 3]>,
+}
+
+impl DoorHumanDemos {
+    /// Reads the file and checks that its arrays fit together.
+    pub fn load(path: &Path) -> Result<Self, DapgError> {
+        let p = || path.display().to_string();
+        if !path.is_file() {
+            return Err(DapgError::NotFound { path: p() });
+        }
+        let file = File::open(path).map_err(|e| DapgError::Corrupt {
+            path: p(),
+            msg: e.to_string(),
+        })?;
+        let mut npz = NpzReader::new(BufReader::new(file)).map_err(|e| DapgError::Corrupt {
+            path: p(),
+            msg: format!("not an npz archive ({e})"),
+        })?;
+        let obs: Array2<f32> = read(&mut npz, path, "observations")?;
+        let act: Array2<f32> = read(&mut npz, path, "actions")?;
+        let rew: Array1<f32> = read(&mut npz, path, "rewards")?;
+        let starts: Array1<i64> = read(&mut npz, path, "episode_starts")?;
+        let lengths: Array1<i64> = read(&mut npz, path, "episode_lengths")?;
+        let qpos: Array2<f64> = read(&mut npz, path, "init_qpos_reconstructed")?;
+        let qvel: Array2<f64> = read(&mut npz, path, "init_qvel")?;
+        let body: Array2<f64> = read(&mut npz, path, "init_door_body_pos")?;
+        let shape = |msg: String| DapgError::Shape { path: p(), msg };
+        let (rows, obs_dim) = obs.dim();
+        let n = starts.len();
+        if act.nrows() != rows || rew.len() != rows {
+            return Err(shape(format!(
+                "observations {:?}, actions {:?}, rewards {:?} differ in rows",
+                obs.dim(),
+                act.dim(),
+                rew.len()
+            )));
+        }
+        if lengths.len() != n
+            || qpos.dim() != (n, 30)
+            || qvel.dim() != (n, 30)
+            || body.dim() != (n, 3)
+        {
+            return Err(shape(format!(
+                "{n} episode starts, {} lengths, init_qpos_reconstructed {:?}, init_qvel {:?}, \
+                 init_door_body_pos {:?} (expected {n}, ({n}, 30), ({n}, 30), ({n}, 3))",
+                lengths.len(),
+                qpos.dim(),
+                qvel.dim(),
+                body.dim()
+            )));
+        }
+        let mut next = 0usize;
+        let (mut episode_starts, mut episode_lengths) = (vec![], vec![]);
+        for (i, (&s, &l)) in starts.iter().zip(lengths.iter()).enumerate() {
+            if s < 0 || l <= 0 || s as usize != next || s as usize + l as usize > rows {
+                return Err(shape(format!(
+                    "episode {i} (start {s}, length {l}) is not contiguous within {rows} rows"
+                )));
+            }
+            episode_starts.push(s as usize);
+            episode_lengths.push(l as usize);
+            next = (s + l) as usize;
+        }
+        if next != rows {
+            return Err(shape(format!("the episodes cover {next} of {rows} rows")));
+        }
+        Ok(Self {
+            obs_dim,
+            act_dim: act.ncols(),
+            observations: flat(obs),
+            actions: flat(act),
+            rewards: rew.to_vec(),
+            episode_starts,
+            episode_lengths,
+            init_qpos: qpos
+                .rows()
+                .into_iter()
+                .map(|r| std::array::from_fn(|j| r[j]))
+                .collect(),
+            init_qvel: qvel
+                .rows()
+                .into_iter()
+                .map(|r| std::array::from_fn(|j| r[j]))
+                .collect(),
+            init_door_body_pos: body
+                .rows()
+                .into_iter()
+                .map(|r| std::array::from_fn(|j| r[j]))
+                .collect(),
+        })
+    }
+
+    /// Number of demonstrations.
+    pub fn episodes(&self) -> usize {
+        self.episode_starts.len()
+    }
+
+    /// The state `Env::set_state` of the Door env takes for demonstration `i`: qpos (30) ++
+    /// qvel (30) ++ the `frame` body position (3).
+    pub fn init_state(&self, i: usize) -> Vec<f64> {
+        let mut s = Vec::with_capacity(63);
+        s.extend_from_slice(&self.init_qpos[i]);
+        s.extend_from_slice(&self.init_qvel[i]);
+        s.extend_from_slice(&self.init_door_body_pos[i]);
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -297,6 +440,28 @@ mod tests {
             eprintln!("{name}: max |mean action - test_mean_action| = {worst:e}");
             assert!(worst <= 1e-5, "{name}: {worst}");
         }
+    }
+
+    #[test]
+    fn door_human_demos_load() {
+        let d = DoorHumanDemos::load(&shared_file(DOOR_HUMAN_DEMOS)).unwrap();
+        assert_eq!((d.obs_dim, d.act_dim, d.episodes()), (39, 28, 25));
+        assert_eq!(d.episode_lengths[..3], [300, 300, 300]);
+        assert_eq!(d.episode_lengths.iter().sum::<usize>(), 6729);
+        assert_eq!(d.observations.len(), 6729 * 39);
+        assert_eq!(d.init_state(0).len(), 63);
+        // The reconstructed qpos agrees with the first observation (qpos[1:28] = obs[0:27]).
+        for i in 0..d.episodes() {
+            let o = &d.observations[d.episode_starts[i] * 39..];
+            for (j, &x) in o[..27].iter().enumerate() {
+                assert!(
+                    (d.init_qpos[i][j + 1] - f64::from(x)).abs() < 1e-6,
+                    "{i} {j}"
+                );
+            }
+        }
+        let err = DoorHumanDemos::load(Path::new("/nonexistent/door_human_demos.npz")).unwrap_err();
+        assert!(err.to_string().contains("shared/data/adroit"), "{err}");
     }
 
     #[test]

@@ -66,8 +66,16 @@ pub enum Command {
     )]
     Config(ConfigArgs),
     /// Collect expert demonstrations (successful episodes only) from a trained or new expert.
+    ///
+    /// Classic control: rolls out a TRPO expert (trained first unless --run names one). Adroit,
+    /// from the DAPG data (shared/data/adroit/, from the repository aravindr93/hand_dapg):
+    /// `door` re-simulates the first 20 of the 25 human demonstrations from their recorded
+    /// start states in the expert domain, whole (223–300 steps); `hammer` rolls out the DAPG
+    /// expert policy's mean actions and keeps 20 successful episodes (the D4RL rule). The Adroit
+    /// sets go to third_party/demos/ by default (git-ignored: derived from the DAPG data), where
+    /// the door and hammer tasks look for them.
     #[command(
-        after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz"
+        after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz\n  dail demos --env door                                        # -> third_party/demos/door.npz\n  dail demos --env hammer --dapg shared/data/adroit/hammer_expert_policy.npz"
     )]
     Demos(DemosArgs),
     /// Run (or collect) seeds × tasks × methods and write a Table-3-style report.
@@ -301,15 +309,21 @@ pub struct BenchPublisherArgs {
 /// Arguments of `dail demos`.
 #[derive(Debug, Args)]
 pub struct DemosArgs {
-    /// Expert domain: cartpole, acrobot or pendulum.
+    /// Expert domain: cartpole, acrobot, pendulum, door or hammer.
     #[arg(long)]
     pub env: String,
-    /// Output `.npz` (the metadata goes beside it as `<stem>.json`).
+    /// Output `.npz` (the metadata goes beside it as `<stem>.json`); default: where the task
+    /// looks for it (demos/ENV.npz, third_party/demos/ENV.npz for door and hammer).
     #[arg(long)]
-    pub out: PathBuf,
-    /// Take the expert from this trained run instead of training one.
-    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Take the expert from this trained run instead of training one (classic control).
+    #[arg(long, conflicts_with = "dapg")]
     pub run: Option<PathBuf>,
+    /// door / hammer: the DAPG file to convert (default: door_human_demos.npz /
+    /// hammer_expert_policy.npz in shared/data/adroit/ beside the workspace, or under
+    /// $DAIL_SHARED_DIR/data/adroit/).
+    #[arg(long)]
+    pub dapg: Option<PathBuf>,
     /// Successful episodes to keep.
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,

@@ -16,9 +16,9 @@
 use std::path::Path;
 
 use dail_actor::env::{ActionSpace, EnvSpec};
-use dail_common::config::Config;
+use dail_common::config::{env_short_name, Config};
 use dail_common::dail_gan_config::TerminalReward;
-use dail_common::demos::{DemoExpectation, Demos};
+use dail_common::demos::{DemoError, DemoExpectation, Demos};
 use rand::Rng;
 use serde_json::{json, Map, Value};
 
@@ -48,8 +48,16 @@ impl DemoRows {
             act_dim: spec.action_space.dim(),
             discrete_actions: discrete,
         };
-        let mut demos = Demos::load(Path::new(path), &expect)
-            .map_err(|e| LearnerError::Demos(e.to_string()))?;
+        let mut demos = Demos::load(Path::new(path), &expect).map_err(|e| {
+            let hint = match e {
+                DemoError::NotFound { .. } => format!(
+                    " (make them with `dail demos --env {} --out {path}`)",
+                    env_short_name(spec.id)
+                ),
+                _ => String::new(),
+            };
+            LearnerError::Demos(format!("{e}{hint}"))
+        })?;
         if max_episodes > 0 && demos.episodes() > max_episodes {
             let (start, len) = demos.episode(max_episodes - 1);
             let rows = start + len;
