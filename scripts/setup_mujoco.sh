@@ -15,11 +15,41 @@
 # (MUJOCO_DYNAMIC_LINK_DIR) and the binaries through an rpath, so no environment variable is
 # needed afterwards.
 #
+# * Offscreen rendering (`dail render`, frame strips) needs EGL with Mesa's software driver at
+#   run time: on Debian/Ubuntu, when run as root, this installs the packages
+#   libegl1 libegl-mesa0 libgl1-mesa-dri with apt-get (non-interactively) if any is missing;
+#   otherwise it names them and goes on (nothing else needs them).
+#
 # Idempotent: when everything is in place (a stamp file records the pinned versions and hashes)
 # it returns at once without touching the network, so scripts/test.sh calls it every time.
 # Needs python3 with pip (for `pip download` and to unpack the wheels). Linux x86_64 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+EGL_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri)
+if command -v dpkg-query >/dev/null 2>&1; then
+    missing=()
+    for p in "${EGL_PACKAGES[@]}"; do
+        if [[ "$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null)" != "install ok installed" ]]; then
+            missing+=("$p")
+        fi
+    done
+    if ((${#missing[@]})); then
+        if [[ "$(id -u)" == 0 ]] && command -v apt-get >/dev/null 2>&1; then
+            echo "setup_mujoco.sh: apt-get install ${missing[*]} (offscreen rendering)" >&2
+            export DEBIAN_FRONTEND=noninteractive
+            if ! apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null 2>&1 \
+                && ! { apt-get update -q >/dev/null \
+                       && apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null; }; then
+                echo "setup_mujoco.sh: warning: apt-get could not install ${missing[*]};" \
+                    "dail render will fail until they are installed" >&2
+            fi
+        else
+            echo "setup_mujoco.sh: offscreen rendering (dail render) needs ${missing[*]};" \
+                "install them as root (apt-get install ${missing[*]})" >&2
+        fi
+    fi
+fi
 
 MUJOCO_VERSION=3.17.0
 MUJOCO_WHEEL=mujoco-3.17.0-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl

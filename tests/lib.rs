@@ -44,8 +44,14 @@ pub fn scratch(name: &str) -> PathBuf {
 /// Runs `dail ARGS` and kills it if it outlives `watchdog` (the test then fails with the
 /// captured output): a hang becomes a failure, not a stuck CI job.
 pub fn run_dail(args: &[&str], watchdog: Duration) -> Output {
+    run_dail_env(args, &[], watchdog)
+}
+
+/// [`run_dail`] with extra environment variables.
+pub fn run_dail_env(args: &[&str], env: &[(&str, &str)], watchdog: Duration) -> Output {
     let mut child = Command::new(dail_bin())
         .args(args)
+        .envs(env.iter().copied())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -56,6 +56,18 @@ pub enum Command {
         after_help = "Examples:\n  dail plot --run runs/cp0                                  # -> runs/cp0/learning_curve.png\n  dail plot --run runs/pc-s0 runs/pc-s1 runs/pc-s2 --out pc.png   # seeds: mean and band\n  dail plot --run runs/pc-s0 --trace                        # -> runs/pc-s0/trace.png"
     )]
     Plot(PlotArgs),
+    /// Render frames of deterministic Adroit episodes into a PNG strip (as the paper's Figures
+    /// 7–8).
+    ///
+    /// One row per episode, one column per frame (320×240 each), the frames evenly spaced from
+    /// the reset state to the end of the 200-step episode. With --run: the run's final policy in
+    /// its learner domain, from the starts of its final evaluation. With --policy expert: the
+    /// task's DAPG expert policy (shared/data/adroit/), in the expert domain unless --domain
+    /// learner. Offscreen through EGL (Mesa; about 46 ms a frame on a CPU).
+    #[command(
+        after_help = "Examples:\n  dail render --run runs/door-dg-s0                        # -> runs/door-dg-s0/frames.png\n  dail render --policy expert --task hammer --frames 6 --out hammer.png\n  dail render --policy expert --task door --domain learner --episodes 2"
+    )]
+    Render(RenderArgs),
     /// Print the full default config of a task, every key with its documentation.
     ///
     /// The defaults are the task's (and algorithm's) defaults of this build; `dail train
@@ -171,6 +183,37 @@ pub struct PlotArgs {
     /// `--trace`: the expert demonstrations to show (default: the run's `demos.expert`).
     #[arg(long, requires = "trace")]
     pub demos: Option<PathBuf>,
+}
+
+/// Arguments of `dail render`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["run", "policy"])))]
+pub struct RenderArgs {
+    /// Run directory written by `dail train` (door or hammer): render its final policy.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// `expert`: render the task's DAPG expert policy (needs --task).
+    #[arg(long, value_parser = ["expert"], requires = "task")]
+    pub policy: Option<String>,
+    /// With --policy expert: door or hammer.
+    #[arg(long, conflicts_with = "run")]
+    pub task: Option<String>,
+    /// Domain to render in: expert or learner (default: learner for a run, expert for the
+    /// DAPG expert).
+    #[arg(long, value_parser = ["expert", "learner"])]
+    pub domain: Option<String>,
+    /// Episodes (rows of the strip).
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// Frames per episode (columns).
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    /// With --policy expert: the seed whose final-evaluation starts are shown.
+    #[arg(long, default_value_t = 0, conflicts_with = "run")]
+    pub seed: u64,
+    /// Output PNG (default: RUN/frames.png, or runs/frames-TASK-expert.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// Arguments of `dail config`.

@@ -50,6 +50,7 @@ fn main() -> ExitCode {
         Command::Scale(a) => supervisor::scale(a),
         Command::Eval(a) => roles::eval(a),
         Command::Plot(a) => plot::plot(a),
+        Command::Render(a) => plot::frames(a),
         Command::Config(a) => configs::config(a),
         Command::Demos(a) => roles::demos(a),
         Command::Report(a) => report::report(a),

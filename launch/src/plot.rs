@@ -1,5 +1,7 @@
 //! `dail plot`: learning curves of runs (several seeds: mean and min–max band) and the
-//! behaviour trace of one run beside its expert demonstration (the paper's Figures 4–6), as PNG.
+//! behaviour trace of one run beside its expert demonstration (the paper's Figures 4–6), as PNG;
+//! `dail render`: frame strips of Adroit episodes (Figures 7–8; the frames are rendered by
+//! `dail_actor::env::adroit::render`).
 //!
 //! Text is drawn with DejaVu Sans compiled into the binary (plotters' `ab_glyph` backend), so
 //! plotting needs no system fonts.
@@ -17,7 +19,7 @@ use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, METRICS_FILE, SUM
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::cli::PlotArgs;
+use crate::cli::{PlotArgs, RenderArgs};
 
 /// Size of a learning-curve PNG.
 pub const CURVES_SIZE: (u32, u32) = (1280, 480);
@@ -775,6 +777,125 @@ fn lines(
         .border_style(BLACK.mix(0.4))
         .label_font(("sans-serif", 13))
         .draw()?;
+    Ok(())
+}
+
+/// A deterministic policy: writes the action for an observation.
+type Chooser = Box<dyn FnMut(&[f32], &mut [f32])>;
+
+/// What `dail render` draws: the policy, where, from which starts, and the output.
+struct RenderSubject {
+    cfg: Config,
+    domain: dail_actor::env::AdroitDomain,
+    seed: u64,
+    label: String,
+    out: PathBuf,
+    choose: Chooser,
+}
+
+/// The subject of `dail render`: a run's final policy, or the task's DAPG expert.
+fn render_subject(a: &RenderArgs) -> Result<RenderSubject> {
+    use dail_actor::seeding::{purpose, stream};
+    use dail_actor::{expert_domain, learner_domain};
+    use dail_common::config::{DOOR_ENV, HAMMER_ENV};
+    use dail_common::dapg::{
+        shared_adroit_dir, DapgPolicy, DOOR_EXPERT_POLICY, HAMMER_EXPERT_POLICY,
+    };
+
+    let domain_of = |cfg: &Config, default: &str| match a.domain.as_deref().unwrap_or(default) {
+        "expert" => expert_domain(cfg),
+        _ => learner_domain(cfg),
+    };
+    if let Some(run) = &a.run {
+        let (cfg, policy, norm, _) = crate::roles::load_policy(run)?;
+        if cfg.algo == "random" {
+            bail!("dail render needs a trained policy; algo random acts uniformly at random");
+        }
+        let seed = final_eval_seed(cfg.seed);
+        let mut nobs = vec![0.0f32; policy.obs_dim()];
+        let mut logp = [0.0f32];
+        let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+        return Ok(RenderSubject {
+            domain: domain_of(&cfg, "learner"),
+            seed,
+            label: format!("{} · {} · seed {}", cfg.task, cfg.algo, cfg.seed),
+            out: a.out.clone().unwrap_or_else(|| run.join("frames.png")),
+            choose: Box::new(move |obs: &[f32], act: &mut [f32]| {
+                norm.apply(obs, &mut nobs);
+                policy.act(&nobs, 1, true, &mut dummy, act, &mut logp);
+            }),
+            cfg,
+        });
+    }
+    let task = a.task.as_deref().unwrap_or_default();
+    let cfg = Config::for_task(task)?;
+    let file = match cfg.env_id() {
+        DOOR_ENV => DOOR_EXPERT_POLICY,
+        HAMMER_ENV => HAMMER_EXPERT_POLICY,
+        other => bail!("--policy expert: {other} has no DAPG expert (door, hammer)"),
+    };
+    let policy = DapgPolicy::load(&shared_adroit_dir().join(file))?;
+    Ok(RenderSubject {
+        domain: domain_of(&cfg, "expert"),
+        seed: final_eval_seed(a.seed),
+        label: format!("{task} · DAPG expert"),
+        out: a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("frames-{task}-expert.png"))),
+        choose: Box::new(move |obs: &[f32], act: &mut [f32]| policy.mean_action(obs, act)),
+        cfg,
+    })
+}
+
+/// `dail render`: frames of deterministic episodes of a run's policy or of the task's DAPG
+/// expert, as a PNG strip (see `dail render --help`).
+pub fn frames(a: RenderArgs) -> Result<()> {
+    use dail_actor::env::adroit::render::{render_strip, FRAME_HEIGHT, FRAME_WIDTH};
+    use dail_actor::seeding::{purpose, stream};
+
+    dail_common::nn::pin_threads(1);
+    let RenderSubject {
+        cfg,
+        domain,
+        seed,
+        label,
+        out,
+        mut choose,
+    } = render_subject(&a)?;
+    let env_id = cfg.env_id();
+    if !dail_common::config::is_adroit(env_id) {
+        bail!("dail render draws the Adroit tasks (door, hammer), not {env_id}");
+    }
+    let strip = render_strip(
+        env_id,
+        &domain,
+        a.episodes,
+        a.frames,
+        |e| stream(seed, u64::MAX, purpose::EVAL, e as u64),
+        &mut choose,
+    )?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
+    strip.write_png(&out)?;
+    let n = a.episodes * a.frames;
+    let outcome: Vec<String> = strip
+        .returns
+        .iter()
+        .zip(&strip.successes)
+        .map(|(r, s)| format!("{r:.1}{}", if *s { " (success)" } else { "" }))
+        .collect();
+    eprintln!(
+        "dail render: {label} in {domain}: {n} frames of {FRAME_WIDTH}x{FRAME_HEIGHT} at steps {:?} \
+         ({:.0} ms a frame); returns {} -> {} ({}x{})",
+        strip.steps,
+        1e3 * strip.render_seconds / n as f64,
+        outcome.join(", "),
+        out.display(),
+        strip.width,
+        strip.height
+    );
     Ok(())
 }
 

@@ -1,4 +1,5 @@
 //! Integration tests: every module launches the real `dail` binary.
+mod adroit;
 mod bad_input;
 mod checkpoints;
 mod cli_help;

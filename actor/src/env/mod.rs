@@ -119,6 +119,14 @@ pub enum EnvError {
         /// What went wrong.
         msg: String,
     },
+    /// Offscreen rendering failed (no EGL, say) or was asked for something it cannot draw.
+    #[error("{env}: rendering: {msg}")]
+    Render {
+        /// Environment ID (or `strip`).
+        env: &'static str,
+        /// What went wrong.
+        msg: String,
+    },
     /// A domain shift that does not apply to the environment, or an invalid value.
     #[error("{env}: bad domain: {msg}")]
     BadDomain {

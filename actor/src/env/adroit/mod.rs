@@ -51,6 +51,7 @@
 
 pub mod door;
 pub mod hammer;
+pub mod render;
 
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
