@@ -79,14 +79,35 @@ pub const METHODS: [Method; 10] = [
     },
 ];
 
-/// The paper's Table 3 (TRPO, GAMA-PA, DAIL-GAN: mean ± std over 100 episodes).
+/// The paper's Table 3 (TRPO, GAMA-PA, DAIL-GAN: mean ± std over 100 episodes) and its
+/// high-dimensional results (Door, Hammer: TRPO's upper bound and DAIL-GAN's mean; NaN where
+/// the paper gives no number).
 pub fn paper(task: &str) -> Option<[(f64, f64); 3]> {
+    const NA: (f64, f64) = (f64::NAN, f64::NAN);
     match task {
         "pendulum-acrobot" => Some([(-63.18, 7.05), (-386.31, 49.20), (-83.31, 32.61)]),
         "pendulum-cartpole" => Some([(497.13, 28.56), (144.03, 89.09), (289.74, 171.21)]),
         "acrobot-cartpole" => Some([(497.13, 28.56), (93.05, 88.97), (153.86, 81.79)]),
+        "door" => Some([(2449.0, f64::NAN), NA, (-33.51, f64::NAN)]),
+        "hammer" => Some([(17030.0, f64::NAN), NA, (-78.84, f64::NAN)]),
         _ => None,
     }
+}
+
+/// `mean ± std`, `mean` when the std is unknown, `—` when both are.
+fn cell(mean: f64, std: f64) -> String {
+    match (mean.is_nan(), std.is_nan()) {
+        (true, _) => "—".into(),
+        (false, true) => format!("{mean:.2}"),
+        _ => format!("{mean:.2} ± {std:.2}"),
+    }
+}
+
+/// Mean success rate over seeds (in %), where the env reports one.
+fn success(s: &[Summary]) -> Option<f64> {
+    let rates: Vec<f64> = s.iter().filter_map(|x| x.eval_success_rate).collect();
+    (!rates.is_empty() && rates.len() == s.len())
+        .then(|| 100.0 * rates.iter().sum::<f64>() / rates.len() as f64)
 }
 
 /// Default tasks of the report.
@@ -214,10 +235,15 @@ pub fn report(a: ReportArgs) -> Result<()> {
             "task": task, "method": label, "mean": mean, "std": std,
             "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
             "per_seed_mean": runs.iter().map(|r| r.eval_mean).collect::<Vec<_>>(),
+            "success_rate": success(runs).map(|p| p / 100.0),
+            "per_seed_success_rate": runs.iter().map(|r| r.eval_success_rate).collect::<Vec<_>>(),
             "episodes_per_seed": runs.first().map(|r| r.eval_episodes),
             "wall_seconds": runs.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
             "env_steps": runs.iter().map(|r| r.env_steps_trained).collect::<Vec<_>>(),
-            "paper": paper(task).map(|p| json!({"trpo": p[0], "gama_pa": p[1], "dail_gan": p[2]})),
+            "paper": paper(task).map(|p| {
+                let v = |(m, s): (f64, f64)| json!({"mean": (!m.is_nan()).then_some(m), "std": (!s.is_nan()).then_some(s)});
+                json!({"trpo": v(p[0]), "gama_pa": v(p[1]), "dail_gan": v(p[2])})
+            }),
         }));
     }
     std::fs::write(
@@ -239,7 +265,8 @@ fn markdown(
     let _ = writeln!(
         md,
         "Mean ± std of the return over {} seeds × 100 deterministic episodes (learner domain).\n\
-         Command: `dail report --seeds {} --actors {} --out {}`{}. Paper: Nguyen Duc et al. 2021, Table 3.\n",
+         Command: `dail report --seeds {} --actors {} --out {}`{}. Paper: Nguyen Duc et al. 2021, Table 3 \
+         (Door, Hammer: its high-dimensional results, means only).\n",
         a.seeds.len(),
         seeds.join(" "),
         a.actors,
@@ -258,7 +285,7 @@ fn markdown(
         match paper(t) {
             Some(p) => {
                 for (m, s) in p {
-                    let _ = write!(row, " {m:.2} ± {s:.2} |");
+                    let _ = write!(row, " {} |", cell(m, s));
                 }
             }
             None => row.push_str(" — | — | — |"),
@@ -273,6 +300,40 @@ fn markdown(
             }
         }
         let _ = writeln!(md, "{row}");
+    }
+    let with_success: Vec<&String> = tasks
+        .iter()
+        .filter(|t| {
+            methods.iter().any(|m| {
+                results
+                    .get(&((*t).clone(), m.label))
+                    .is_some_and(|r| success(r).is_some())
+            })
+        })
+        .collect();
+    if !with_success.is_empty() {
+        let _ = writeln!(
+            md,
+            "\nSuccess rate (%, mean over seeds; an episode succeeds when the env's success flag \
+             is set on more than 25 of its 200 steps, the D4RL rule):\n"
+        );
+        let head = head.replace(
+            "paper TRPO | paper GAMA-PA | paper DAIL-GAN |",
+            " — | — | — |",
+        );
+        let _ = writeln!(md, "{head}\n{rule}");
+        for t in with_success {
+            let mut row = format!("| {t} | — | — | — |");
+            for m in methods {
+                match results.get(&(t.clone(), m.label)).and_then(|r| success(r)) {
+                    Some(p) => {
+                        let _ = write!(row, " {p:.0} |");
+                    }
+                    None => row.push_str(" — |"),
+                }
+            }
+            let _ = writeln!(md, "{row}");
+        }
     }
     let _ = writeln!(
         md,
@@ -297,4 +358,17 @@ fn markdown(
         let _ = writeln!(md, "{row}");
     }
     md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_show_what_the_paper_gives() {
+        assert_eq!(cell(1.0, 0.5), "1.00 ± 0.50");
+        assert_eq!(cell(2449.0, f64::NAN), "2449.00");
+        assert_eq!(cell(f64::NAN, f64::NAN), "—");
+        assert_eq!(paper("door").unwrap()[2].0, -33.51);
+    }
 }

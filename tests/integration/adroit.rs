@@ -168,7 +168,8 @@ fn dail_gan_door_short_run_through_real_processes() {
             demos.display()
         ),
     );
-    let run = dir.join("run");
+    // Where `dail report` looks for seed 0 of method dail-gan.
+    let run = dir.join("report").join("runs").join("door-dail-gan-s0");
     let out = run_dail(
         &[
             "train",
@@ -237,4 +238,30 @@ fn dail_gan_door_short_run_through_real_processes() {
     assert!(r.status.success(), "{}", show(&r));
     let (w, h, ..) = strip_stats(&run.join("frames.png"), (320, 240), 4);
     assert_eq!((w, h), (644, 240));
+    // The report shows the paper's high-dim numbers and the success rate beside the return.
+    let report = dir.join("report");
+    let r = run_dail(
+        &[
+            "report",
+            "--tasks",
+            "door",
+            "--methods",
+            "dail-gan",
+            "--seeds",
+            "0",
+            "--collect-only",
+            "--out",
+            report.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(r.status.success(), "{}", show(&r));
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("| door | 2449.00 | — | -33.51 |"), "{md}");
+    assert!(md.contains("Success rate (%"), "{md}");
+    let results = read_json(&report.join("results.json"));
+    assert!(
+        results["results"][0]["success_rate"].as_f64().is_some(),
+        "{results}"
+    );
 }
