@@ -474,12 +474,12 @@ pub const TASKS: [Task; 9] = [
 ];
 
 /// TRPO's default budget on the Adroit tasks (env steps): 250 updates of 8000 steps, about
-/// 10 minutes of env time on two free cores (≈ 4.5k steps/s per core).
+/// 10–15 minutes with 2 actors on this project's 2-core machine (BENCHMARKS.md).
 pub const ADROIT_TRPO_STEPS: u64 = 2_000_000;
 /// The imitation algorithms' (and controls') default budget on the Adroit tasks: 125 updates of
-/// 8000 steps, about 5 minutes of env time on two free cores, five times the classic-control
-/// budget for 5–10 times the observation and action sizes, small enough for 5 seeds × methods
-/// on this machine.
+/// 8000 steps, 5–8 minutes with 2 actors on a 2-core machine: five times the classic-control
+/// budget for 5–10 times the observation and action sizes, yet small enough for 5 seeds × the
+/// report's 8 trained methods in about 4 hours per task.
 pub const ADROIT_IMITATION_STEPS: u64 = 1_000_000;
 
 /// Algorithms this build knows.
