@@ -56,6 +56,18 @@ pub enum Command {
         after_help = "Examples:\n  dail plot --run runs/cp0                                  # -> runs/cp0/learning_curve.png\n  dail plot --run runs/pc-s0 runs/pc-s1 runs/pc-s2 --out pc.png   # seeds: mean and band\n  dail plot --run runs/pc-s0 --trace                        # -> runs/pc-s0/trace.png"
     )]
     Plot(PlotArgs),
+    /// Render frames of deterministic Adroit episodes into a PNG strip (as the paper's Figures
+    /// 7–8).
+    ///
+    /// One row per episode, one column per frame (320×240 each), the frames evenly spaced from
+    /// the reset state to the end of the 200-step episode. With --run: the run's final policy in
+    /// its learner domain, from the starts of its final evaluation. With --policy expert: the
+    /// task's DAPG expert policy (shared/data/adroit/), in the expert domain unless --domain
+    /// learner. Offscreen through EGL (Mesa; about 46 ms a frame on a CPU).
+    #[command(
+        after_help = "Examples:\n  dail render --run runs/door-dg-s0                        # -> runs/door-dg-s0/frames.png\n  dail render --policy expert --task hammer --frames 6 --out hammer.png\n  dail render --policy expert --task door --domain learner --episodes 2"
+    )]
+    Render(RenderArgs),
     /// Print the full default config of a task, every key with its documentation.
     ///
     /// The defaults are the task's (and algorithm's) defaults of this build; `dail train
@@ -66,8 +78,16 @@ pub enum Command {
     )]
     Config(ConfigArgs),
     /// Collect expert demonstrations (successful episodes only) from a trained or new expert.
+    ///
+    /// Classic control: rolls out a TRPO expert (trained first unless --run names one). Adroit,
+    /// from the DAPG data (shared/data/adroit/, from the repository aravindr93/hand_dapg):
+    /// `door` re-simulates the first 20 of the 25 human demonstrations from their recorded
+    /// start states in the expert domain, whole (223–300 steps); `hammer` rolls out the DAPG
+    /// expert policy's mean actions and keeps 20 successful episodes (the D4RL rule). The Adroit
+    /// sets go to third_party/demos/ by default (git-ignored: derived from the DAPG data), where
+    /// the door and hammer tasks look for them.
     #[command(
-        after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz"
+        after_help = "Examples:\n  dail demos --env pendulum --out demos/pendulum.npz            # trains a TRPO expert first\n  dail demos --env cartpole --run runs/cp0 --out demos/cartpole.npz\n  dail demos --env door                                        # -> third_party/demos/door.npz\n  dail demos --env hammer --dapg shared/data/adroit/hammer_expert_policy.npz"
     )]
     Demos(DemosArgs),
     /// Run (or collect) seeds × tasks × methods and write a Table-3-style report.
@@ -114,8 +134,9 @@ pub enum EnvCommand {
 /// Arguments of `dail train`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// Task: cartpole, acrobot, pendulum (single domain) or EXPERT-LEARNER: pendulum-acrobot,
-    /// pendulum-cartpole, acrobot-cartpole, acrobot-pendulum.
+    /// Task: cartpole, acrobot, pendulum (single domain), EXPERT-LEARNER: pendulum-acrobot,
+    /// pendulum-cartpole, acrobot-cartpole, acrobot-pendulum, or door, hammer (Adroit; the
+    /// learner domain's physics shifted).
     #[arg(long)]
     pub task: Option<String>,
     /// Algorithm: trpo, dail-gan, gail, bc, const-reward, random.
@@ -164,13 +185,45 @@ pub struct PlotArgs {
     pub demos: Option<PathBuf>,
 }
 
+/// Arguments of `dail render`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).args(["run", "policy"])))]
+pub struct RenderArgs {
+    /// Run directory written by `dail train` (door or hammer): render its final policy.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// `expert`: render the task's DAPG expert policy (needs --task).
+    #[arg(long, value_parser = ["expert"], requires = "task")]
+    pub policy: Option<String>,
+    /// With --policy expert: door or hammer.
+    #[arg(long, conflicts_with = "run")]
+    pub task: Option<String>,
+    /// Domain to render in: expert or learner (default: learner for a run, expert for the
+    /// DAPG expert).
+    #[arg(long, value_parser = ["expert", "learner"])]
+    pub domain: Option<String>,
+    /// Episodes (rows of the strip).
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// Frames per episode (columns).
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    /// With --policy expert: the seed whose final-evaluation starts are shown.
+    #[arg(long, default_value_t = 0, conflicts_with = "run")]
+    pub seed: u64,
+    /// Output PNG (default: RUN/frames.png, or runs/frames-TASK-expert.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// Arguments of `dail config`.
 #[derive(Debug, Args)]
 pub struct ConfigArgs {
     /// Task (see `dail train --help`); default cartpole.
     #[arg(long, conflicts_with = "all")]
     pub task: Option<String>,
-    /// Algorithm (default: trpo for a single-domain task, dail-gan for a cross-domain one).
+    /// Algorithm (default: trpo for a single-domain task, dail-gan for a cross-domain one and
+    /// for door and hammer, whose learner domain has shifted physics).
     #[arg(long, conflicts_with = "all")]
     pub algo: Option<String>,
     /// Write DIR/TASK.toml for every task of this build instead of printing one.
@@ -299,15 +352,21 @@ pub struct BenchPublisherArgs {
 /// Arguments of `dail demos`.
 #[derive(Debug, Args)]
 pub struct DemosArgs {
-    /// Expert domain: cartpole, acrobot or pendulum.
+    /// Expert domain: cartpole, acrobot, pendulum, door or hammer.
     #[arg(long)]
     pub env: String,
-    /// Output `.npz` (the metadata goes beside it as `<stem>.json`).
+    /// Output `.npz` (the metadata goes beside it as `<stem>.json`); default: where the task
+    /// looks for it (demos/ENV.npz, third_party/demos/ENV.npz for door and hammer).
     #[arg(long)]
-    pub out: PathBuf,
-    /// Take the expert from this trained run instead of training one.
-    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Take the expert from this trained run instead of training one (classic control).
+    #[arg(long, conflicts_with = "dapg")]
     pub run: Option<PathBuf>,
+    /// door / hammer: the DAPG file to convert (default: door_human_demos.npz /
+    /// hammer_expert_policy.npz in shared/data/adroit/ beside the workspace, or under
+    /// $DAIL_SHARED_DIR/data/adroit/).
+    #[arg(long)]
+    pub dapg: Option<PathBuf>,
     /// Successful episodes to keep.
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
