@@ -48,6 +48,23 @@ pub fn run_dail(args: &[&str], watchdog: Duration) -> Output {
 }
 
 /// [`run_dail`] with extra environment variables.
+/// `dail train --config CFG --out RUN` under a watchdog; panics (showing its output) unless it
+/// succeeds.
+pub fn train_ok(cfg: &Path, run: &Path, watchdog: Duration) -> Output {
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().expect("utf-8 path"),
+            "--out",
+            run.to_str().expect("utf-8 path"),
+        ],
+        watchdog,
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    out
+}
+
 pub fn run_dail_env(args: &[&str], env: &[(&str, &str)], watchdog: Duration) -> Output {
     let mut child = Command::new(dail_bin())
         .args(args)

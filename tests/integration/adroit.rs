@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, run_dail_env, scratch, show, write_config};
+use dail_tests::{read_json, run_dail, run_dail_env, scratch, show, train_ok, write_config};
 
 /// The DAPG data folder the tests use (`$DAIL_SHARED_DIR/data/adroit`, default `shared/` beside
 /// the workspace), or a panic naming it.
@@ -170,17 +170,7 @@ fn dail_gan_door_short_run_through_real_processes() {
     );
     // Where `dail report` looks for seed 0 of method dail-gan.
     let run = dir.join("report").join("runs").join("door-dail-gan-s0");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_ok(&cfg, &run, Duration::from_secs(600));
     let resolved = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(
         resolved.contains("[learner_domain]\ndoor_panel_friction = 4.0"),

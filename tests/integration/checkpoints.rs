@@ -4,24 +4,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use dail_tests::{run_dail, scratch, show, write_config};
+use dail_tests::{run_dail, scratch, show, train_ok, write_config};
 
 /// A finished CartPole run with checkpoints at updates 2 and 4.
 fn trained_run(name: &str, task: &str) -> PathBuf {
     let dir = scratch(name);
     let run = dir.join("run");
     let cfg = write_config(&dir, &format!("task = \"{task}\"\nactors = 1\n[run]\ntotal_env_steps = 4096\ntarget_return = 1000.0\neval_every_steps = 0\ncheckpoint_every_updates = 2\n[trpo]\nbatch_steps = 1024\n"));
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_ok(&cfg, &run, Duration::from_secs(300));
     run
 }
 

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{dail_bin, run_dail, scratch, show, write_config};
+use dail_tests::{dail_bin, run_dail, scratch, show, train_ok, write_config};
 
 const SHORT: &str = "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\neval_every_steps = 2048\neval_episodes = 5\ntarget_return = 1000.0\n";
 
@@ -14,17 +14,7 @@ fn plain_progress_lines_off_a_terminal() {
     let dir = scratch("progress-lines");
     let cfg = write_config(&dir, SHORT);
     let run = dir.join("run");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    let out = train_ok(&cfg, &run, Duration::from_secs(300));
     let stderr = String::from_utf8_lossy(&out.stderr);
     let lines: Vec<&str> = stderr
         .lines()

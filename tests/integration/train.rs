@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, scratch, show, write_config};
+use dail_tests::{read_json, run_dail, scratch, show, train_ok, write_config};
 
 /// TRPO on CartPole-v1 with two actor processes reaches the 475 threshold, `dail eval`
 /// re-evaluates the saved policy, and every run file is there.
@@ -96,17 +96,7 @@ fn stale_policy_fragments_are_dropped() {
     let dir = scratch("train-stale");
     let cfg = write_config(&dir, "task = \"cartpole\"\nactors = 2\n[actor]\nwait_for_weights = false\nfragment_steps = 32\n[run]\ntotal_env_steps = 8192\ntarget_return = 1000.0\n");
     let run = dir.join("run");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_ok(&cfg, &run, Duration::from_secs(600));
     let s = read_json(&run.join("summary.json"));
     assert!(
         s["stale_fragments"].as_u64().unwrap() > 0,
@@ -139,17 +129,7 @@ fn dail_gan_short_run_through_real_processes() {
             "task = \"pendulum-cartpole\"\nalgo = \"dail-gan\"\nactors = 2\n[run]\ntotal_env_steps = 6144\n[demos]\nexpert = \"{demos}\"\n"
         ));
     let run = dir.join("run");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(600),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_ok(&cfg, &run, Duration::from_secs(600));
     let s = read_json(&run.join("summary.json"));
     assert_eq!(s["algo"], "dail-gan");
     assert_eq!(s["task"], "pendulum-cartpole");
@@ -260,17 +240,7 @@ fn resume_with_a_different_actor_count() {
     let dir = scratch("resume");
     let run = dir.join("run");
     let cfg = write_config(&dir, "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\ntarget_return = 1000.0\ncheckpoint_every_updates = 2\n");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_ok(&cfg, &run, Duration::from_secs(300));
     let first = read_json(&run.join("summary.json"));
     assert_eq!(first["updates"], 4);
     let ckpts: Vec<_> = std::fs::read_dir(run.join("checkpoints"))
