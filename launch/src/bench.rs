@@ -5,6 +5,8 @@
 //!   the thread's CPU time (`steps_per_cpu_s`, the per-core figure on a busy machine);
 //! - `rollout/<id>`: an actor's collection loop without transport — K env copies plus the
 //!   batched policy forward — steps per second on one core, for the envs that have a task;
+//! - `nn/policy_act/…`, `gan/train/…`, `trpo/update/…`: what the learner's parts cost
+//!   ([`crate::bench_learner`]);
 //! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
 //!   publisher processes that write rows straight into loaned samples.
 
@@ -53,6 +55,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
             json!({"bench": format!("rollout/{id}"), "envs": a.envs, "steps_per_s": sps})
         );
     }
+    crate::bench_learner::run(secs, &wanted)?;
     for p in [1usize, 2]
         .into_iter()
         .filter(|_| wanted("transport/ingest"))

@@ -2,6 +2,7 @@
 //! and starts the learner and actor processes (itself, re-executed in a hidden role).
 
 mod bench;
+mod bench_learner;
 mod cli;
 mod configs;
 mod plot;
