@@ -68,6 +68,11 @@ pub fn actor(a: ActorRoleArgs) -> Result<()> {
     let worker = ActorWorker::<Ipc>::new(&cfg, &run_id, a.id)?;
     let stats = worker.run()?;
     tracing::debug!(actor = a.id, ?stats, "actor done");
+    tracing::info!(
+        "actor {} done: peak resident memory {:.1} MiB",
+        a.id,
+        dail_learner::run_files::peak_rss_mib()
+    );
     Ok(())
 }
 

@@ -792,6 +792,7 @@ impl<S: Service> Learner<S> {
             stale_fragments: self.counters.stale_fragments,
             rejected_fragments: self.counters.rejected_fragments,
             lost_fragments: self.counters.lost_fragments,
+            learner_peak_rss_mib: Some(crate::run_files::peak_rss_mib()),
         };
         write_json(&self.run_dir.join(SUMMARY_FILE), &summary)?;
         tracing::info!(

@@ -179,6 +179,19 @@ pub struct Summary {
     pub rejected_fragments: u64,
     /// Fragments missing from per-actor sequence numbers.
     pub lost_fragments: u64,
+    /// Peak resident memory of the learner process, MiB (`getrusage` `ru_maxrss`); `null` in
+    /// summaries written before it was recorded.
+    #[serde(default)]
+    pub learner_peak_rss_mib: Option<f64>,
+}
+
+/// Peak resident memory of this process so far, MiB (Linux `ru_maxrss` is in KiB).
+pub fn peak_rss_mib() -> f64 {
+    // SAFETY: an all-zero rusage is a valid value; getrusage only writes the struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: RUSAGE_SELF with a valid pointer.
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    ru.ru_maxrss as f64 / 1024.0
 }
 
 /// Writes `value` as pretty JSON to `path` atomically (temporary file, then rename).

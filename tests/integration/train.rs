@@ -36,6 +36,9 @@ fn trpo_cartpole_two_actors_reaches_threshold() {
         assert!(run.join(f).is_file(), "{f} missing: {}", show(&out));
     }
     let s = read_json(&run.join("summary.json"));
+    // The learner's peak resident memory is measured (a real process holds at least 1 MiB).
+    let rss = s["learner_peak_rss_mib"].as_f64().unwrap_or(0.0);
+    assert!(rss > 1.0 && rss < 4096.0, "learner_peak_rss_mib {rss}");
     for key in [
         "task",
         "algo",
