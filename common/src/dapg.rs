@@ -104,6 +104,23 @@ fn read<A: ReadableElement, D: Dimension>(
     })
 }
 
+/// Opens `path` as an npz archive: [`DapgError::NotFound`] if it is not a file,
+/// [`DapgError::Corrupt`] if it cannot be read as one.
+fn open_npz(path: &Path) -> Result<NpzReader<BufReader<File>>, DapgError> {
+    let p = || path.display().to_string();
+    if !path.is_file() {
+        return Err(DapgError::NotFound { path: p() });
+    }
+    let file = File::open(path).map_err(|e| DapgError::Corrupt {
+        path: p(),
+        msg: e.to_string(),
+    })?;
+    NpzReader::new(BufReader::new(file)).map_err(|e| DapgError::Corrupt {
+        path: p(),
+        msg: format!("not an npz archive ({e})"),
+    })
+}
+
 fn flat<A: Clone, D: Dimension>(a: ndarray::Array<A, D>) -> Vec<A> {
     a.iter().cloned().collect()
 }
@@ -113,17 +130,7 @@ impl DapgPolicy {
     /// its arrays fit together.
     pub fn load(path: &Path) -> Result<Self, DapgError> {
         let p = || path.display().to_string();
-        if !path.is_file() {
-            return Err(DapgError::NotFound { path: p() });
-        }
-        let file = File::open(path).map_err(|e| DapgError::Corrupt {
-            path: p(),
-            msg: e.to_string(),
-        })?;
-        let mut npz = NpzReader::new(BufReader::new(file)).map_err(|e| DapgError::Corrupt {
-            path: p(),
-            msg: format!("not an npz archive ({e})"),
-        })?;
+        let mut npz = open_npz(path)?;
         let w0: Array2<f32> = read(&mut npz, path, "w0")?;
         let w1: Array2<f32> = read(&mut npz, path, "w1")?;
         let w2: Array2<f32> = read(&mut npz, path, "w2")?;
@@ -300,17 +307,7 @@ impl DoorHumanDemos {
     /// Reads the file and checks that its arrays fit together.
     pub fn load(path: &Path) -> Result<Self, DapgError> {
         let p = || path.display().to_string();
-        if !path.is_file() {
-            return Err(DapgError::NotFound { path: p() });
-        }
-        let file = File::open(path).map_err(|e| DapgError::Corrupt {
-            path: p(),
-            msg: e.to_string(),
-        })?;
-        let mut npz = NpzReader::new(BufReader::new(file)).map_err(|e| DapgError::Corrupt {
-            path: p(),
-            msg: format!("not an npz archive ({e})"),
-        })?;
+        let mut npz = open_npz(path)?;
         let obs: Array2<f32> = read(&mut npz, path, "observations")?;
         let act: Array2<f32> = read(&mut npz, path, "actions")?;
         let rew: Array1<f32> = read(&mut npz, path, "rewards")?;
