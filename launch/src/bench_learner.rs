@@ -15,12 +15,11 @@ use anyhow::Result;
 use dail_actor::env::{env_spec, ActionSpace, EnvSpec};
 use dail_actor::policy_for;
 use dail_common::config::Config;
-use dail_common::nn::Mlp;
 use dail_common::normalizer::ObsNormalizer;
 use dail_learner::algo::domain;
 use dail_learner::dail_gan::{DailGan, Transitions};
 use dail_learner::rollout::{Batch, Segment};
-use dail_learner::trpo::Trpo;
+use dail_learner::trpo::{value_net, Trpo};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::json;
@@ -153,11 +152,7 @@ fn trpo_update(cfg: &Config, spec: &EnvSpec, secs: f64) -> (f64, usize) {
     let policy = policy_for(cfg, spec, &mut rng);
     let od = spec.obs_dim;
     let ad = spec.action_space.dim();
-    let sizes: Vec<usize> = std::iter::once(od)
-        .chain(cfg.policy.value_hidden.iter().copied())
-        .chain(std::iter::once(1))
-        .collect();
-    let value = Mlp::new(&sizes, cfg.policy.activation, 1.0, &mut rng);
+    let value = value_net(cfg, od, &mut rng);
     let mut trpo = Trpo::new(policy, value, cfg.trpo.clone());
     let (obs, _, t) = synthetic_rows(spec, n + 1, &mut rng);
     let mut b = Batch::new(od, ad);

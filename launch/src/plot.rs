@@ -724,6 +724,17 @@ fn discrete_actions(
         .draw_series(LineSeries::new(mean, avg.stroke_width(2)))?
         .label(format!("{ACTION_WINDOW}-step mean"))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], avg.stroke_width(2)));
+    upper_right_legend(&mut chart)
+}
+
+/// The legend of a trace panel, in its upper right corner.
+fn upper_right_legend<'a, X, Y>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+) -> DrawResult
+where
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -770,14 +781,7 @@ fn lines(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font(("sans-serif", 13))
-        .draw()?;
-    Ok(())
+    upper_right_legend(&mut chart)
 }
 
 /// A deterministic policy: writes the action for an observation.

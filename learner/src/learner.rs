@@ -16,7 +16,6 @@ use dail_actor::eval::{evaluate, evaluate_random, EvalResult};
 use dail_actor::seeding::{mix, stream};
 use dail_actor::{learner_domain, policy_for, transport_spec};
 use dail_common::config::Config;
-use dail_common::nn::Mlp;
 use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
 use dail_common::transport::LearnerPorts;
 use dail_common::wire::{run_tag, ActorState, FragmentHeader, WeightsHeader, LAYOUT_VERSION};
@@ -118,10 +117,7 @@ impl<S: Service> Learner<S> {
         let tspec = transport_spec(&cfg, run_id)?;
         let mut init = stream(cfg.seed, u64::MAX - 1, 0, 0);
         let policy = policy_for(&cfg, &spec, &mut init);
-        let mut vsizes = vec![spec.obs_dim];
-        vsizes.extend_from_slice(&cfg.policy.value_hidden);
-        vsizes.push(1);
-        let value = Mlp::new(&vsizes, cfg.policy.activation, 1.0, &mut init);
+        let value = crate::trpo::value_net(&cfg, spec.obs_dim, &mut init);
         let weights_len = policy.num_params() + 2 * spec.obs_dim;
         let ports = LearnerPorts::<S>::new(&tspec, weights_len)?;
         let (cleaned, _) = ports.services().cleanup_dead_nodes();
@@ -873,7 +869,7 @@ mod tests {
         let spec = env_spec("CartPole-v1").unwrap();
         let mut rng = StdRng::seed_from_u64(0);
         let policy = policy_for(&cfg, &spec, &mut rng);
-        let value = Mlp::new(&[4, 64, 64, 1], cfg.policy.activation, 1.0, &mut rng);
+        let value = crate::trpo::value_net(&cfg, 4, &mut rng);
         let trpo = Trpo::new(policy, value, cfg.trpo.clone());
         let mut b = Batch::new(4, 1);
         for i in 0..64 {

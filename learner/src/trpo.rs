@@ -12,7 +12,7 @@
 //!    first step with KL(old‖new) ≤ max_kl and L(new) > L(old); otherwise θ stays.
 //! 7. Value regression with Adam on the GAE returns.
 
-use dail_common::config::TrpoConfig;
+use dail_common::config::{Config, TrpoConfig};
 use dail_common::nn::{dot, Adam, Mlp};
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
@@ -123,6 +123,16 @@ pub struct Trpo {
     pub value_opt: Adam,
     /// Hyper-parameters.
     pub cfg: TrpoConfig,
+}
+
+/// The value network of `cfg` for `obs_dim` observations: `obs_dim`–`policy.value_hidden`–1,
+/// the policy's activation.
+pub fn value_net(cfg: &Config, obs_dim: usize, rng: &mut impl Rng) -> Mlp {
+    let sizes: Vec<usize> = std::iter::once(obs_dim)
+        .chain(cfg.policy.value_hidden.iter().copied())
+        .chain(std::iter::once(1))
+        .collect();
+    Mlp::new(&sizes, cfg.policy.activation, 1.0, rng)
 }
 
 impl Trpo {
