@@ -63,10 +63,11 @@ impl EvalResult {
     }
 }
 
-/// Runs `episodes` episodes of `env_id` in `domain`, `choose(obs, action)` picking each action.
+/// Runs `episodes` episodes of `env_id` in `domain`, `choose(obs, action)` picking each action
+/// (for policies that are not a [`Policy`], e.g. GAMA-PA's composition of maps).
 /// Episode `e` resets from the evaluation stream `(seed, e)`, so two evaluations with the same
 /// seed see the same starts.
-fn run_episodes(
+pub fn evaluate_with(
     env_id: &str,
     domain: &AdroitDomain,
     episodes: usize,
@@ -121,7 +122,7 @@ pub fn evaluate(
     let mut nobs = vec![0.0f32; policy.obs_dim()];
     let mut logp = [0.0f32];
     let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
-    run_episodes(env_id, domain, episodes, seed, |obs, action| {
+    evaluate_with(env_id, domain, episodes, seed, |obs, action| {
         norm.apply(obs, &mut nobs);
         policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
     })
@@ -151,7 +152,7 @@ pub fn trace(
     let mut logp = [0.0f32];
     let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
     let (mut observations, mut actions) = (vec![], vec![]);
-    let r = run_episodes(env_id, domain, 1, seed, |obs, action| {
+    let r = evaluate_with(env_id, domain, 1, seed, |obs, action| {
         norm.apply(obs, &mut nobs);
         policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
         observations.push(obs.to_vec());
@@ -175,7 +176,7 @@ pub fn evaluate_random(
     use rand::Rng;
     let space = crate::env::env_spec(env_id)?.action_space;
     let mut act_rng = stream(seed, u64::MAX, purpose::ACTION, 1);
-    run_episodes(env_id, domain, episodes, seed, |_, action| match &space {
+    evaluate_with(env_id, domain, episodes, seed, |_, action| match &space {
         ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
         ActionSpace::Box { low, high } => {
             for (j, a) in action.iter_mut().enumerate() {

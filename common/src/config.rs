@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dail_gan_config::DailGanConfig;
 use crate::error::CommonError;
+use crate::gama_pa_config::GamaPaConfig;
 
 /// The whole configuration of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,7 +26,8 @@ pub struct Config {
     pub task: String,
     /// Algorithm (see [`ALGOS`]): `trpo` (true reward, upper bound), `dail-gan`, `gail`
     /// (same-domain, learner-domain demos), `bc` (learner-domain demos), `const-reward` (TRPO on
-    /// a reward of 1 per step: the survival-bias control), `random` (uniform random actions).
+    /// a reward of 1 per step: the survival-bias control), `random` (uniform random actions),
+    /// `gama-pa` (the GAMA-PA baseline: alignment, then zero-shot adaptation; offline).
     pub algo: String,
     /// Master seed; actor `i`, env copy `k` draw from streams derived from it.
     pub seed: u64,
@@ -59,6 +61,8 @@ pub struct Config {
     /// Same-domain GAIL: DAIL-GAN's discriminator machinery with both domains equal, F trained
     /// with D (`cooperative`), no feature-alignment term and no domain flag.
     pub gail: DailGanConfig,
+    /// The GAMA-PA baseline (see `docs/gama-pa.md`).
+    pub gama_pa: GamaPaConfig,
     /// Shared-memory transport.
     pub transport: TransportConfig,
     /// What `dail train` does when a child process dies.
@@ -338,6 +342,7 @@ impl Default for Config {
             const_reward: ConstRewardConfig::default(),
             dail_gan: DailGanConfig::default(),
             gail: DailGanConfig::gail(),
+            gama_pa: GamaPaConfig::default(),
             transport: TransportConfig::default(),
             supervision: SupervisionConfig::default(),
         }
@@ -482,8 +487,21 @@ pub const ADROIT_TRPO_STEPS: u64 = 2_000_000;
 /// report's 8 trained methods in about 4 hours per task.
 pub const ADROIT_IMITATION_STEPS: u64 = 1_000_000;
 
+/// `gama-pa`'s default `run.total_env_steps` on the classic-control tasks (twice this on the
+/// Adroit tasks): the exploration rows of its learner-domain dynamics model, collected by the
+/// actors with the untrained policy. GAMA-PA trains no policy on them.
+pub const GAMA_PA_EXPLORATION_STEPS: u64 = 20_000;
+
 /// Algorithms this build knows.
-pub const ALGOS: [&str; 6] = ["trpo", "dail-gan", "gail", "bc", "const-reward", "random"];
+pub const ALGOS: [&str; 7] = [
+    "trpo",
+    "dail-gan",
+    "gail",
+    "bc",
+    "const-reward",
+    "random",
+    "gama-pa",
+];
 
 /// Looks a task up by name.
 pub fn task(name: &str) -> Result<Task, CommonError> {
@@ -568,7 +586,8 @@ impl Config {
     }
 
     /// The defaults for `task` and `algo`: imitation algorithms and the controls train for a
-    /// fixed budget (200k env steps; 1M on the Adroit tasks) and never stop early on the
+    /// fixed budget (200k env steps; 1M on the Adroit tasks; `gama-pa` explores
+    /// [`GAMA_PA_EXPLORATION_STEPS`]) and never stop early on the
     /// environment's return (that would select them by the reward they must not see); `trpo`
     /// stops at the solved threshold (none on Adroit: 2M steps).
     pub fn for_task_algo(task: &str, algo: &str) -> Result<Self, CommonError> {
@@ -576,10 +595,11 @@ impl Config {
         c.algo = algo.to_string();
         if algo != "trpo" {
             c.run.target_return = None;
-            c.run.total_env_steps = if is_adroit(c.env_id()) {
-                ADROIT_IMITATION_STEPS
-            } else {
-                200_000
+            c.run.total_env_steps = match (algo, is_adroit(c.env_id())) {
+                ("gama-pa", false) => GAMA_PA_EXPLORATION_STEPS,
+                ("gama-pa", true) => 2 * GAMA_PA_EXPLORATION_STEPS,
+                (_, true) => ADROIT_IMITATION_STEPS,
+                (_, false) => 200_000,
             };
         }
         Ok(c)
@@ -736,6 +756,9 @@ impl Config {
         }
         if let Err(e) = self.gail.validate() {
             return bad("gail", &e);
+        }
+        if let Err(e) = self.gama_pa.validate() {
+            return bad("gama_pa", &e);
         }
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");

@@ -16,9 +16,10 @@ use std::fmt::Write as _;
 use crate::config::Config;
 
 /// The source files whose structs and enums make up [`Config`].
-pub const SOURCES: [&str; 3] = [
+pub const SOURCES: [&str; 4] = [
     include_str!("config.rs"),
     include_str!("dail_gan_config.rs"),
+    include_str!("gama_pa_config.rs"),
     include_str!("nn.rs"),
 ];
 

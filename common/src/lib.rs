@@ -6,6 +6,7 @@
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
+//! - [`gama_pa_config`]: the GAMA-PA baseline's hyper-parameters;
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
@@ -17,6 +18,7 @@ pub mod dail_gan_config;
 pub mod dapg;
 pub mod demos;
 pub mod error;
+pub mod gama_pa_config;
 pub mod nn;
 pub mod normalizer;
 pub mod policy;

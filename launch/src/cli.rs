@@ -139,7 +139,7 @@ pub struct TrainArgs {
     /// learner domain's physics shifted).
     #[arg(long)]
     pub task: Option<String>,
-    /// Algorithm: trpo, dail-gan, gail, bc, const-reward, random.
+    /// Algorithm: trpo, dail-gan, gail, bc, const-reward, random, gama-pa.
     #[arg(long)]
     pub algo: Option<String>,
     /// Number of actor processes.

@@ -90,7 +90,7 @@ impl RunData {
     }
 
     /// `(trained env steps, value)` of every record that has `key`.
-    fn series(&self, key: &str) -> Vec<(f64, f64)> {
+    pub fn series(&self, key: &str) -> Vec<(f64, f64)> {
         self.records
             .iter()
             .filter_map(|r| Some((r["env_steps_trained"].as_f64()?, r[key].as_f64()?)))

@@ -26,7 +26,7 @@ pub struct Method {
 }
 
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 10] = [
+pub const METHODS: [Method; 11] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -51,6 +51,11 @@ pub const METHODS: [Method; 10] = [
         label: "dail-gan-coop-abs",
         algo: "dail-gan",
         toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\nterminal_reward = \"absorbing\"\n",
+    },
+    Method {
+        label: "gama-pa",
+        algo: "gama-pa",
+        toml: "",
     },
     Method {
         label: "gail",
@@ -79,17 +84,14 @@ pub const METHODS: [Method; 10] = [
     },
 ];
 
-/// The paper's Table 3 (TRPO, GAMA-PA, DAIL-GAN: mean ± std over 100 episodes) and its
-/// high-dimensional results (Door, Hammer: TRPO's upper bound and DAIL-GAN's mean; NaN where
-/// the paper gives no number).
+/// The paper's Tables 3 and 4 (TRPO, GAMA-PA, DAIL-GAN: mean ± std over 100 episodes).
 pub fn paper(task: &str) -> Option<[(f64, f64); 3]> {
-    const NA: (f64, f64) = (f64::NAN, f64::NAN);
     match task {
         "pendulum-acrobot" => Some([(-63.18, 7.05), (-386.31, 49.20), (-83.31, 32.61)]),
         "pendulum-cartpole" => Some([(497.13, 28.56), (144.03, 89.09), (289.74, 171.21)]),
         "acrobot-cartpole" => Some([(497.13, 28.56), (93.05, 88.97), (153.86, 81.79)]),
-        "door" => Some([(2449.0, f64::NAN), NA, (-33.51, f64::NAN)]),
-        "hammer" => Some([(17030.0, f64::NAN), NA, (-78.84, f64::NAN)]),
+        "door" => Some([(2449.06, 1175.25), (-65.19, 0.77), (-33.51, 8.87)]),
+        "hammer" => Some([(17030.25, 4357.23), (-252.52, 4.91), (-78.84, 19.28)]),
         _ => None,
     }
 }
@@ -196,8 +198,11 @@ pub fn report(a: ReportArgs) -> Result<()> {
                 let s: Summary = read_json(&dir.join(SUMMARY_FILE))?;
                 results.entry((task.clone(), m.label)).or_default().push(s);
                 let run = RunData::load(&dir)?;
-                if run.records.is_empty() {
-                    continue; // offline (bc, random): no learning curve
+                let no_curve = ["charts/eval_return", "charts/episodic_return"]
+                    .iter()
+                    .all(|k| run.series(k).is_empty());
+                if no_curve {
+                    continue; // bc, random (offline), gama-pa (exploration only): no curve
                 }
                 let groups = curves.entry(task.clone()).or_default();
                 match groups.iter_mut().find(|g| g.label == m.label) {
@@ -266,7 +271,7 @@ fn markdown(
         md,
         "Mean ± std of the return over {} seeds × 100 deterministic episodes (learner domain).\n\
          Command: `dail report --seeds {} --actors {} --out {}`{}. Paper: Nguyen Duc et al. 2021, Table 3 \
-         (Door, Hammer: its high-dimensional results, means only).\n",
+         (Door, Hammer: Table 4).\n",
         a.seeds.len(),
         seeds.join(" "),
         a.actors,
@@ -369,6 +374,7 @@ mod tests {
         assert_eq!(cell(1.0, 0.5), "1.00 ± 0.50");
         assert_eq!(cell(2449.0, f64::NAN), "2449.00");
         assert_eq!(cell(f64::NAN, f64::NAN), "—");
-        assert_eq!(paper("door").unwrap()[2].0, -33.51);
+        assert_eq!(paper("door").unwrap()[1], (-65.19, 0.77));
+        assert_eq!(paper("hammer").unwrap()[2], (-78.84, 19.28));
     }
 }

@@ -17,7 +17,8 @@ use dail_common::dapg::{
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use dail_common::transport::Ipc;
-use dail_learner::learner::{final_eval_seed, Learner};
+use dail_learner::gama_pa::{self, GamaPaModel};
+use dail_learner::learner::{evaluate_gama_pa, final_eval_seed, Learner};
 use dail_learner::run_files::{
     read_json, SavedPolicy, Summary, CONFIG_FILE, POLICY_FILE, SUMMARY_FILE,
 };
@@ -82,6 +83,14 @@ pub fn load_policy(dir: &Path) -> Result<(Config, Policy, ObsNormalizer, u64)> {
         bail!("run directory {} does not exist", dir.display());
     }
     let cfg = Config::load(&dir.join(CONFIG_FILE), "cartpole")?;
+    if cfg.algo == "gama-pa" {
+        bail!(
+            "{}: a gama-pa run's policy is the composition in {} (`dail eval` runs it); \
+             plots of traces and renders take runs with a single policy network",
+            dir.display(),
+            gama_pa::MODEL_FILE
+        );
+    }
     let path = dir.join(POLICY_FILE);
     let saved: SavedPolicy = read_json(&path)?;
     let spec = env_spec(cfg.env_id())?;
@@ -96,6 +105,14 @@ pub fn load_policy(dir: &Path) -> Result<(Config, Policy, ObsNormalizer, u64)> {
     Ok((cfg, policy, saved.normalizer, saved.policy_version))
 }
 
+/// The `algo` of the run in `dir`.
+fn run_algo(dir: &Path) -> Result<String> {
+    if !dir.is_dir() {
+        bail!("run directory {} does not exist", dir.display());
+    }
+    Ok(Config::load(&dir.join(CONFIG_FILE), "cartpole")?.algo)
+}
+
 /// Name of `dail eval`'s JSON result in the run directory.
 pub const EVAL_JSON: &str = "eval.json";
 /// Name of `dail eval`'s markdown result in the run directory.
@@ -108,15 +125,29 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (cfg, policy, norm, version) = load_policy(&a.run)?;
-    let r = evaluate(
-        &policy,
-        &norm,
-        cfg.env_id(),
-        &dail_actor::learner_domain(&cfg),
-        a.episodes,
-        final_eval_seed(cfg.seed),
-    )?;
+    let (cfg, r, version) = if run_algo(&a.run)? == "gama-pa" {
+        let cfg = Config::load(&a.run.join(CONFIG_FILE), "cartpole")?;
+        let model: GamaPaModel = read_json(&a.run.join(gama_pa::MODEL_FILE))?;
+        let r = evaluate_gama_pa(
+            &model,
+            cfg.env_id(),
+            &dail_actor::learner_domain(&cfg),
+            a.episodes,
+            final_eval_seed(cfg.seed),
+        )?;
+        (cfg, r, 0)
+    } else {
+        let (cfg, policy, norm, version) = load_policy(&a.run)?;
+        let r = evaluate(
+            &policy,
+            &norm,
+            cfg.env_id(),
+            &dail_actor::learner_domain(&cfg),
+            a.episodes,
+            final_eval_seed(cfg.seed),
+        )?;
+        (cfg, r, version)
+    };
     let summary: Option<Summary> = read_json(&a.run.join(SUMMARY_FILE)).ok();
     let out = json!({
         "task": cfg.task,

@@ -8,6 +8,7 @@
 //! | `gail`         | same-domain discriminator on (s, a) (`[gail]`)            | learner-domain demos |
 //! | `bc`           | — (offline: maximum likelihood on the demos, no updates)  | learner-domain demos |
 //! | `random`       | — (uniform random actions, no training)                   | nothing |
+//! | `gama-pa`      | — (the untrained policy explores for the dynamics model; then alignment and zero-shot adaptation, see [`crate::gama_pa`]) | both domains' demos |
 //!
 //! Architecture Invariant: imitation algorithms never read [`Batch::env_rewards`]; actors send
 //! the env reward for logging and for `trpo` only (a test replaces it by garbage and checks
@@ -16,7 +17,7 @@
 use std::path::Path;
 
 use dail_actor::env::{ActionSpace, EnvSpec};
-use dail_common::config::{env_short_name, Config};
+use dail_common::config::{env_short_name, Config, DomainConfig};
 use dail_common::dail_gan_config::TerminalReward;
 use dail_common::demos::{DemoError, DemoExpectation, Demos};
 use rand::Rng;
@@ -24,6 +25,7 @@ use serde_json::{json, Map, Value};
 
 use crate::dail_gan::{ActionKind, DailGan, DomainDims, Transitions};
 use crate::error::LearnerError;
+use crate::gama_pa::GamaPa;
 use crate::rollout::Batch;
 
 /// Demonstration rows with their within-episode step indices.
@@ -130,6 +132,9 @@ pub enum Algo {
     Bc,
     /// Uniform random actions (no training).
     Random,
+    /// GAMA-PA: exploration rows for its dynamics model, then alignment and adaptation when
+    /// the run finishes.
+    GamaPa(Box<GamaPa>),
 }
 
 impl Algo {
@@ -146,6 +151,23 @@ impl Algo {
             "const-reward" => Algo::ConstReward(cfg.const_reward.value),
             "bc" => Algo::Bc,
             "random" => Algo::Random,
+            "gama-pa" => {
+                let e = DemoRows::load(&cfg.demos.expert, expert, cfg.demos.max_episodes)?;
+                let l = DemoRows::load(&cfg.demos.learner, learner, cfg.demos.max_episodes)?;
+                // `dail demos` records in the nominal physics; a shifted learner domain (the
+                // Adroit tasks) has no demonstrations of its own.
+                let in_domain = cfg.learner_domain == DomainConfig::default();
+                Algo::GamaPa(Box::new(GamaPa::new(
+                    cfg.gama_pa.clone(),
+                    cfg.bc.clone(),
+                    cfg.policy.clone(),
+                    e,
+                    domain(expert),
+                    l,
+                    domain(learner),
+                    in_domain,
+                )))
+            }
             "dail-gan" => {
                 let rows = DemoRows::load(&cfg.demos.expert, expert, cfg.demos.max_episodes)?;
                 let gan = DailGan::new(cfg.dail_gan.clone(), domain(expert), domain(learner), rng);
@@ -224,7 +246,7 @@ impl Algo {
                 );
                 r
             }
-            Algo::Bc | Algo::Random => vec![0.0; n],
+            Algo::Bc | Algo::Random | Algo::GamaPa(_) => vec![0.0; n],
         };
         (rewards, m)
     }

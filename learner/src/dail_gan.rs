@@ -1241,12 +1241,12 @@ fn summarise(steps: &[StepStats], d_steps: usize, fg_steps: usize) -> DailGanSta
 }
 
 /// `ln(1 + eˣ)`, stable for all `x`.
-fn softplus(x: f64) -> f64 {
+pub(crate) fn softplus(x: f64) -> f64 {
     x.max(0.0) + (-x.abs()).exp().ln_1p()
 }
 
 /// `1 / (1 + e⁻ˣ)`, stable for all `x`.
-fn sigmoid(x: f64) -> f64 {
+pub(crate) fn sigmoid(x: f64) -> f64 {
     if x >= 0.0 {
         1.0 / (1.0 + (-x).exp())
     } else {
@@ -1255,7 +1255,7 @@ fn sigmoid(x: f64) -> f64 {
     }
 }
 
-fn softmax_in_place(v: &mut [f32]) {
+pub(crate) fn softmax_in_place(v: &mut [f32]) {
     let max = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut sum = 0.0f32;
     for x in v.iter_mut() {
@@ -1265,7 +1265,7 @@ fn softmax_in_place(v: &mut [f32]) {
     v.iter_mut().for_each(|x| *x /= sum);
 }
 
-fn argmax(v: &[f32]) -> usize {
+pub(crate) fn argmax(v: &[f32]) -> usize {
     v.iter()
         .enumerate()
         .fold((0, f32::NEG_INFINITY), |(bi, bv), (i, &x)| {

@@ -20,6 +20,9 @@ pub enum LearnerError {
     /// Demonstrations are missing or invalid.
     #[error("{0}")]
     Demos(String),
+    /// An algorithm cannot run on the data it was given.
+    #[error("{0}")]
+    Algorithm(String),
     /// A checkpoint could not be written, read or restored.
     #[error("{0}")]
     Checkpoint(String),

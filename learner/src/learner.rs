@@ -12,7 +12,7 @@ pub const CHECKPOINT_DIR: &str = "checkpoints";
 use std::time::{Duration, Instant};
 
 use dail_actor::env::{env_spec, EnvSpec};
-use dail_actor::eval::{evaluate, evaluate_random, EvalResult};
+use dail_actor::eval::{evaluate, evaluate_random, evaluate_with, EvalResult};
 use dail_actor::seeding::{mix, stream};
 use dail_actor::{learner_domain, policy_for, transport_spec};
 use dail_common::config::Config;
@@ -403,6 +403,9 @@ impl<S: Service> Learner<S> {
     fn update(&mut self) -> Result<(), LearnerError> {
         let t0 = Instant::now();
         let n = self.batch.len();
+        if matches!(self.algo, Algo::GamaPa(_)) {
+            return self.explore_for_gama_pa(n);
+        }
         // The update's random stream is a function of (seed, update index), so a resumed run
         // draws what the uninterrupted one would have.
         self.rng = stream(self.cfg.seed, u64::MAX - 1, 1, self.counters.updates + 1);
@@ -542,6 +545,35 @@ impl<S: Service> Learner<S> {
         let every = self.cfg.run.checkpoint_every_updates;
         if every > 0 && self.counters.updates.is_multiple_of(every) {
             self.write_checkpoint()?;
+        }
+        Ok(())
+    }
+
+    /// GAMA-PA's "update": keep the batch as exploration rows for its dynamics model; the
+    /// policy the actors run stays the untrained one (a new version only renews their quota).
+    fn explore_for_gama_pa(&mut self, n: usize) -> Result<(), LearnerError> {
+        let Algo::GamaPa(g) = &mut self.algo else {
+            unreachable!("called for gama-pa only")
+        };
+        g.absorb(&self.batch);
+        let explored = g.explored_rows();
+        self.version += 1;
+        self.counters.updates += 1;
+        self.counters.env_steps_trained += n as u64;
+        let wall = self.start.elapsed().as_secs_f64() + self.wall_offset;
+        self.metrics.write(&json!({
+            "update": self.counters.updates,
+            "policy_version": self.version,
+            "env_steps": self.counters.env_steps,
+            "env_steps_trained": self.counters.env_steps_trained,
+            "wall_s": wall,
+            "charts/episodes": self.batch.episodes.len(),
+            "gama_pa/exploration_rows": explored,
+            "transport/live_actors": self.live_actors(),
+        }))?;
+        self.batch.clear();
+        for a in self.actors.values_mut() {
+            a.done_version = None;
         }
         Ok(())
     }
@@ -729,6 +761,12 @@ impl<S: Service> Learner<S> {
         if let Algo::Random = self.algo {
             return Ok(evaluate_random(self.cfg.env_id(), &domain, episodes, seed)?);
         }
+        if let Algo::GamaPa(g) = &self.algo {
+            let model = g.model().ok_or_else(|| {
+                LearnerError::Algorithm("gama-pa is evaluated after its alignment only".into())
+            })?;
+            return evaluate_gama_pa(model, self.cfg.env_id(), &domain, episodes, seed);
+        }
         Ok(evaluate(
             &self.trpo.policy,
             &self.norm,
@@ -757,11 +795,30 @@ impl<S: Service> Learner<S> {
 
     /// Tells actors to stop, runs the final evaluation, writes the final policy and summary.
     pub fn finish(mut self) -> Result<Summary, LearnerError> {
-        let wall_seconds = self.start.elapsed().as_secs_f64() + self.wall_offset;
         self.publish(true)?;
         if !self.algo.is_offline() {
             self.write_checkpoint()?;
         }
+        if let Algo::GamaPa(g) = &mut self.algo {
+            let mut rng = stream(self.cfg.seed, u64::MAX - 1, 3, 0);
+            let model = g.fit(&mut rng)?;
+            let st = &model.stats;
+            tracing::info!(
+                "gama-pa: dynamics loss {:.4} -> {:.4} on {} rows; D(real) {:.3}, D(fake) {:.3}; \
+                 reconstruction {:.4} -> {:.4}; {:.1} s",
+                st.dynamics_loss_first,
+                st.dynamics_loss_last,
+                st.dynamics_rows,
+                st.d_real,
+                st.d_fake,
+                st.reconstruction_loss_first,
+                st.reconstruction_loss,
+                st.fit_seconds
+            );
+            write_json(&self.run_dir.join(crate::gama_pa::MODEL_FILE), model)?;
+        }
+        // Training time: GAMA-PA's alignment included, the final evaluation not.
+        let wall_seconds = self.start.elapsed().as_secs_f64() + self.wall_offset;
         write_metrics_csv(&self.run_dir)?;
         let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
         write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
@@ -851,6 +908,26 @@ pub fn guarded_update(
 
 fn flat(name: &str, data: Vec<f32>) -> Tensor {
     Tensor::new(name, vec![data.len()], data)
+}
+
+/// Deterministic evaluation of GAMA-PA's adapted policy (as [`evaluate`] for a policy).
+pub fn evaluate_gama_pa(
+    model: &crate::gama_pa::GamaPaModel,
+    env_id: &str,
+    domain: &dail_actor::env::AdroitDomain,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalResult, LearnerError> {
+    let policy = model
+        .policy()
+        .map_err(|e| LearnerError::Algorithm(format!("gama-pa model: {e}")))?;
+    Ok(evaluate_with(
+        env_id,
+        domain,
+        episodes,
+        seed,
+        |obs, action| policy.act(obs, action),
+    )?)
 }
 
 /// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.

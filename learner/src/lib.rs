@@ -5,6 +5,7 @@
 //! - [`dail_gan`]: DAIL-GAN's F, G, D and reward, top to bottom;
 //! - [`algo`]: which reward each algorithm trains on (env, constant, DAIL-GAN, GAIL) and BC / random;
 //! - [`bc`]: behavioural cloning;
+//! - [`gama_pa`]: the GAMA-PA baseline (alignment, then zero-shot adaptation), top to bottom;
 //! - [`learner`]: receive, keep the current version only, update, broadcast;
 //! - [`run_files`]: metrics log, saved policy and summary of a run directory.
 //!
@@ -14,6 +15,7 @@ pub mod algo;
 pub mod bc;
 pub mod dail_gan;
 pub mod error;
+pub mod gama_pa;
 pub mod learner;
 pub mod rollout;
 pub mod run_files;

@@ -203,6 +203,74 @@ fn baselines_and_controls_run() {
     }
 }
 
+/// GAMA-PA through the real processes: the actors explore for its dynamics model (no policy
+/// update), the learner aligns and adapts, writes the composed model, and `dail eval` runs it
+/// from the same starts as the final evaluation.
+#[test]
+fn gama_pa_aligns_and_adapts_through_real_processes() {
+    let root = format!("{}/..", env!("CARGO_MANIFEST_DIR"));
+    let dir = scratch("train-gama-pa");
+    let cfg = write_config(&dir, &format!(
+        "task = \"pendulum-cartpole\"\nalgo = \"gama-pa\"\nactors = 2\n[run]\ntotal_env_steps = 4096\n\
+         [gama_pa]\niterations = 200\ndynamics_steps = 300\n\
+         [demos]\nexpert = \"{root}/demos/pendulum.npz\"\nlearner = \"{root}/demos/cartpole.npz\"\n"
+    ));
+    let run = dir.join("run");
+    train_ok(&cfg, &run, Duration::from_secs(600));
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["algo"], "gama-pa");
+    assert_eq!(s["eval_episodes"], 100);
+    assert!(s["env_steps_trained"].as_u64().unwrap() >= 4096, "{s}");
+    let m = read_json(&run.join("gama_pa.json"));
+    let st = &m["stats"];
+    assert_eq!(
+        st["expert_rows"], 4000,
+        "20 Pendulum demos of 200 steps: {st}"
+    );
+    assert!(
+        st["dynamics_rows"].as_u64().unwrap() >= 4096,
+        "exploration rows and the CartPole demos feed the dynamics model: {st}"
+    );
+    let (first, last) = (
+        st["dynamics_loss_first"].as_f64().unwrap(),
+        st["dynamics_loss_last"].as_f64().unwrap(),
+    );
+    assert!(last < first, "the dynamics model learns: {first} -> {last}");
+    let recs: Vec<serde_json::Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(
+        recs.iter()
+            .all(|r| r["gama_pa/exploration_rows"].as_u64().is_some()),
+        "every record counts the exploration rows"
+    );
+    let out = run_dail(
+        &[
+            "eval",
+            "--run",
+            run.to_str().unwrap(),
+            "--episodes",
+            "100",
+            "--json",
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let e = read_json(&run.join("eval.json"));
+    assert_eq!(
+        e["eval_mean"], s["eval_mean"],
+        "dail eval reproduces the final evaluation"
+    );
+    let out = run_dail(
+        &["plot", "--run", run.to_str().unwrap(), "--trace"],
+        Duration::from_secs(60),
+    );
+    assert!(!out.status.success());
+    assert!(show(&out).contains("gama_pa.json"), "{}", show(&out));
+}
+
 /// `--serial` runs learner and actors in one process on a fixed schedule: two runs with the
 /// same seed end with bit-identical parameters.
 #[test]
