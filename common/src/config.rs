@@ -231,6 +231,12 @@ pub struct DemosConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BcConfig {
+    /// Algorithms that train on rollouts (`trpo`, `dail-gan`, `gail`, `const-reward`): before
+    /// the first rollout, initialise the policy and the observation normaliser by behavioural
+    /// cloning on demonstrations (as DAPG does), then train as usual. `dail-gan` clones the
+    /// expert-domain demonstrations (so both domains must share one environment: the Adroit
+    /// tasks), the others the learner-domain ones.
+    pub warm_start: bool,
     /// Passes over the demonstrations.
     pub epochs: usize,
     /// Adam learning rate.
@@ -257,6 +263,7 @@ impl Default for ConstRewardConfig {
 impl Default for BcConfig {
     fn default() -> Self {
         Self {
+            warm_start: false,
             epochs: 50,
             lr: 1e-3,
             minibatch: 64,
@@ -764,6 +771,13 @@ impl Config {
             return bad("run.final_eval_episodes", "must be at least 1");
         }
         let t = self.task_spec();
+        if self.algo == "dail-gan" && self.bc.warm_start && t.expert_env != t.learner_env {
+            return bad(
+                "bc.warm_start",
+                "needs the same environment in both domains (the expert-domain demonstrations \
+                 train the learner's policy)",
+            );
+        }
         for (key, d, env) in [
             ("expert_domain", &self.expert_domain, t.expert_env),
             ("learner_domain", &self.learner_domain, t.learner_env),
@@ -824,6 +838,20 @@ mod tests {
         for t in TASKS {
             Config::for_task(t.name).unwrap().validate().unwrap();
         }
+    }
+
+    #[test]
+    fn a_bc_warm_start_needs_one_environment_in_both_domains() {
+        let mut c = Config::for_task_algo("pendulum-cartpole", "dail-gan").unwrap();
+        c.bc.warm_start = true;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("bc.warm_start"), "{e}");
+        let mut c = Config::for_task_algo("hammer", "dail-gan").unwrap();
+        c.bc.warm_start = true;
+        c.validate().unwrap();
+        let mut c = Config::for_task_algo("pendulum-cartpole", "gail").unwrap();
+        c.bc.warm_start = true;
+        c.validate().unwrap();
     }
 
     #[test]

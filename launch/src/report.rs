@@ -23,64 +23,99 @@ pub struct Method {
     pub algo: &'static str,
     /// Extra TOML applied on top of the task defaults.
     pub toml: &'static str,
+    /// Only for tasks with the same environment in both domains (a BC warm start from the
+    /// expert-domain demonstrations needs it); the other tasks show `—`.
+    pub same_env_only: bool,
 }
 
+/// The 200k-step budget and BC warm start of the `-bc` methods (Adroit: DAPG-style).
+const WARM: &str = "[bc]\nwarm_start = true\n[run]\ntotal_env_steps = 200000\n";
+
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 11] = [
+pub const METHODS: [Method; 14] = [
     Method {
         label: "trpo",
         algo: "trpo",
         toml: "",
+        same_env_only: false,
     },
     Method {
         label: "dail-gan",
         algo: "dail-gan",
         toml: "",
+        same_env_only: false,
     },
     Method {
         label: "dail-gan-neutral",
         algo: "dail-gan",
         toml: "[dail_gan]\nreward = \"sign_neutral\"\n",
+        same_env_only: false,
     },
     Method {
         label: "dail-gan-coop",
         algo: "dail-gan",
         toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\n",
+        same_env_only: false,
     },
     Method {
         label: "dail-gan-coop-abs",
         algo: "dail-gan",
         toml: "[dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\nterminal_reward = \"absorbing\"\n",
+        same_env_only: false,
     },
     Method {
         label: "gama-pa",
         algo: "gama-pa",
         toml: "",
+        same_env_only: false,
     },
     Method {
         label: "gail",
         algo: "gail",
         toml: "",
+        same_env_only: false,
     },
     Method {
         label: "bc",
         algo: "bc",
         toml: "",
+        same_env_only: false,
     },
     Method {
         label: "const+1",
         algo: "const-reward",
         toml: "[const_reward]\nvalue = 1.0\n",
+        same_env_only: false,
     },
     Method {
         label: "const-1",
         algo: "const-reward",
         toml: "[const_reward]\nvalue = -1.0\n",
+        same_env_only: false,
     },
     Method {
         label: "random",
         algo: "random",
         toml: "",
+        same_env_only: false,
+    },
+    Method {
+        label: "dail-gan-bc",
+        algo: "dail-gan",
+        toml: WARM,
+        same_env_only: true,
+    },
+    Method {
+        label: "trpo-bc",
+        algo: "trpo",
+        toml: WARM,
+        same_env_only: true,
+    },
+    Method {
+        label: "const-bc",
+        algo: "const-reward",
+        toml: WARM,
+        same_env_only: true,
     },
 ];
 
@@ -170,6 +205,10 @@ pub fn report(a: ReportArgs) -> Result<()> {
     let mut curves: BTreeMap<String, Vec<Group>> = BTreeMap::new();
     for task in &tasks {
         for m in &methods {
+            let t = dail_common::config::task(task)?;
+            if m.same_env_only && t.expert_env != t.learner_env {
+                continue;
+            }
             for seed in &a.seeds {
                 let dir = run_dir(&a.out, task, m, *seed);
                 if !dir.join(SUMMARY_FILE).is_file() {

@@ -14,6 +14,9 @@ use rand::Rng;
 pub struct BcResult {
     /// Normaliser the trained policy expects.
     pub norm: ObsNormalizer,
+    /// The demonstrations' running statistics behind `norm` (a run that goes on training keeps
+    /// updating them, so the normaliser does not jump away from what the policy learned on).
+    pub rms: RunningMeanStd,
     /// Mean log-likelihood of the demo actions after each epoch.
     pub log_likelihood: Vec<f64>,
 }
@@ -64,6 +67,7 @@ pub fn train(
     }
     BcResult {
         norm,
+        rms,
         log_likelihood: curve,
     }
 }
@@ -95,6 +99,7 @@ mod tests {
             epochs: 60,
             lr: 3e-3,
             minibatch: 64,
+            ..BcConfig::default()
         };
         let r = train(
             &mut p,

@@ -129,11 +129,27 @@ impl<S: Service> Learner<S> {
         }
         let mut algo_rng = stream(cfg.seed, u64::MAX - 1, 2, 0);
         let algo = Algo::new(&cfg, &expert_spec, &spec, &mut algo_rng)?;
-        let rms = RunningMeanStd::new(spec.obs_dim);
+        let mut rms = RunningMeanStd::new(spec.obs_dim);
         let mut norm = rms.snapshot(cfg.policy.obs_clip, cfg.policy.normalize_obs);
         let mut trpo = Trpo::new(policy, value, cfg.trpo.clone());
-        if let Algo::Bc = algo {
-            let rows = DemoRows::load(&cfg.demos.learner, &spec, cfg.demos.max_episodes)?;
+        // BC trains the policy here and stops; a BC warm start trains it here and goes on.
+        let bc_rows = match &algo {
+            Algo::Bc => Some(DemoRows::load(
+                &cfg.demos.learner,
+                &spec,
+                cfg.demos.max_episodes,
+            )?),
+            Algo::DailGan { expert, .. } | Algo::Gail { expert, .. } if cfg.bc.warm_start => {
+                Some(expert.clone())
+            }
+            Algo::Trpo | Algo::ConstReward(_) if cfg.bc.warm_start => Some(DemoRows::load(
+                &cfg.demos.learner,
+                &spec,
+                cfg.demos.max_episodes,
+            )?),
+            _ => None,
+        };
+        if let Some(rows) = bc_rows {
             let d = &rows.demos;
             let r = bc::train(
                 &mut trpo.policy,
@@ -151,6 +167,7 @@ impl<S: Service> Learner<S> {
                 r.log_likelihood.last().copied().unwrap_or(f64::NAN)
             );
             norm = r.norm;
+            rms = r.rms;
         }
         let metrics = MetricsLog::open(run_dir)?;
         let mut l = Self {
