@@ -47,6 +47,15 @@ pub struct ActorStats {
     pub fragments_unreceived: u64,
     /// Episodes finished.
     pub episodes: u64,
+    /// Time inside the transport's calls: loaning and sending fragments, receiving weights,
+    /// heartbeats. Not counted: the env steps and policy forwards written straight into a
+    /// loaned sample (`collect`), the copy of received weights into the policy, and waiting
+    /// for an event.
+    pub transport: Duration,
+    /// Time stepping envs and the policy inside the fragment's loaned sample.
+    pub collect: Duration,
+    /// Wall time of [`ActorWorker::run`].
+    pub wall: Duration,
 }
 
 /// What [`ActorWorker::snapshot`] captures.
@@ -239,17 +248,20 @@ impl<S: Service> ActorWorker<S> {
 
     /// Runs until the learner shuts the run down or this process is asked to terminate.
     pub fn run(mut self) -> Result<ActorStats, ActorError> {
+        let t0 = Instant::now();
         loop {
             if self.ports.services().termination_requested() {
                 let _ = self.heartbeat(ActorState::Leaving);
-                return Ok(self.stats);
+                break;
             }
             match self.poll()? {
                 Poll::Busy => {}
                 Poll::Idle => self.ports.wait(self.heartbeat_every)?,
-                Poll::Shutdown => return Ok(self.stats),
+                Poll::Shutdown => break,
             }
         }
+        self.stats.wall = t0.elapsed();
+        Ok(self.stats)
     }
 
     /// Applies the newest weights, if newer than ours. Returns true on a shutdown request.
@@ -262,7 +274,10 @@ impl<S: Service> ActorWorker<S> {
         let clip = self.obs_clip;
         let obs_dim = self.spec.obs_dim;
         let mut quota = None;
+        let t0 = Instant::now();
+        let mut copying = Duration::ZERO;
         self.ports.latest_weights(|h, payload| {
+            let t_copy = Instant::now();
             let bad = |msg: String| Err(ActorError::BadWeights { actor: id, msg });
             if h.layout_version != LAYOUT_VERSION || h.run_tag != tag {
                 outcome = bad("weights of another run or layout".into());
@@ -297,7 +312,9 @@ impl<S: Service> ActorWorker<S> {
             *norm = ObsNormalizer::read_from(&payload[n..], obs_dim, clip);
             quota = Some((h.policy_version, h.learner_epoch, h.steps_per_env as usize));
             outcome = Ok(Some(false));
+            copying = t_copy.elapsed();
         })?;
+        self.stats.transport += t0.elapsed().saturating_sub(copying);
         if let Some((v, e, q)) = quota {
             // Random streams restart per version (functions of seed, actor, env copy and
             // version), so a resumed run draws exactly what an uninterrupted one would.
@@ -346,7 +363,10 @@ impl<S: Service> ActorWorker<S> {
             ..
         } = self;
         let mut episodes = 0u64;
+        let t0 = Instant::now();
+        let mut stepping = Duration::ZERO;
         let (receivers, step_result) = ports.send_fragment(k * n * stride, |h, rows| {
+            let t_step = Instant::now();
             for t in 0..n {
                 for e in 0..k {
                     norm.apply(
@@ -396,8 +416,11 @@ impl<S: Service> ActorWorker<S> {
             h.last_of_version = u32::from(last);
             h.learner_epoch = epoch;
             h.actor_env_steps = stats.env_steps;
+            stepping = t_step.elapsed();
             Ok::<(), ActorError>(())
         })?;
+        stats.transport += t0.elapsed().saturating_sub(stepping);
+        stats.collect += stepping;
         step_result?;
         self.seq += 1;
         self.quota_left -= n;
@@ -411,6 +434,7 @@ impl<S: Service> ActorWorker<S> {
     }
 
     fn heartbeat(&mut self, state: ActorState) -> Result<(), ActorError> {
+        let t0 = Instant::now();
         self.ports.heartbeat(Heartbeat {
             layout_version: LAYOUT_VERSION,
             actor_id: self.id as u32,
@@ -421,6 +445,7 @@ impl<S: Service> ActorWorker<S> {
             env_steps: self.stats.env_steps,
             fragments_sent: self.stats.fragments_sent,
         })?;
+        self.stats.transport += t0.elapsed();
         self.last_heartbeat = Some(Instant::now());
         Ok(())
     }

@@ -39,6 +39,27 @@ fn trpo_cartpole_two_actors_reaches_threshold() {
     // The learner's peak resident memory is measured (a real process holds at least 1 MiB).
     let rss = s["learner_peak_rss_mib"].as_f64().unwrap_or(0.0);
     assert!(rss > 1.0 && rss < 4096.0, "learner_peak_rss_mib {rss}");
+    // Each actor reports how its wall time splits: transport calls, env + policy, waiting.
+    let text = show(&out);
+    let lines: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("done: peak resident"))
+        .collect();
+    assert_eq!(lines.len(), 2, "one exit line per actor: {text}");
+    for l in lines {
+        let secs = |after: &str| -> f64 {
+            let rest =
+                &l[l.find(after).unwrap_or_else(|| panic!("{after} in {l}")) + after.len()..];
+            rest.trim_start()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        };
+        let (wall, transport) = (secs("MiB;"), secs("transport"));
+        assert!(transport > 0.0 && transport < wall, "{l}");
+    }
     for key in [
         "task",
         "algo",
