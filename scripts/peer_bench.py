@@ -1,0 +1,311 @@
+#!/usr/bin/env python3
+"""Side-by-side benchmark of this project against the Python stack, from one invocation.
+
+Runs inside the venv that `scripts/peer_bench.sh` builds (gymnasium, stable-baselines3,
+sb3-contrib, imitation from PyPI) and measures, on the same machine and in one run:
+
+* env steps/s per core: `dail bench --only env/` against a gymnasium `env.step` loop;
+* TRPO to threshold on CartPole-v1 (475), Acrobot-v1 (-100), Pendulum-v1 (-200): `dail train`
+  against sb3-contrib TRPO with the rl-baselines3-zoo hyper-parameters (hyperparams/trpo.yml);
+* GAIL on CartPole-v1 (475) from the same 20 demonstrations (`demos/cartpole.npz`): `dail train
+  --algo gail` against imitation's GAIL with its documented PPO learner.
+
+Both sides use one rule: every ~5,000 env steps, 20 deterministic episodes; the run stops the
+first time their mean reaches the threshold (imitation's GAIL is evaluated after each of its
+rounds instead, which are longer). Reported: env steps and wall seconds to the threshold, and
+their ratios (theirs / ours). Results go to `--out` as `peer.json` and `peer.md`.
+"""
+
+import argparse
+import contextlib
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+THRESHOLD = {"CartPole-v1": 475.0, "Acrobot-v1": -100.0, "Pendulum-v1": -200.0}
+SHORT = {"CartPole-v1": "cartpole", "Acrobot-v1": "acrobot", "Pendulum-v1": "pendulum"}
+# rl-baselines3-zoo hyperparams/trpo.yml ("Tuned" entries), n_timesteps raised to the budget.
+ZOO = {
+    "CartPole-v1": dict(n_envs=2, normalize=False, kwargs=dict(
+        n_steps=512, batch_size=512, cg_damping=1e-3, gae_lambda=0.98, gamma=0.99,
+        learning_rate=1e-3, n_critic_updates=20)),
+    "Acrobot-v1": dict(n_envs=2, normalize=True, kwargs=dict(n_steps=1024)),
+    "Pendulum-v1": dict(n_envs=2, normalize=False, kwargs=dict(
+        n_steps=1024, gamma=0.9, n_critic_updates=15, use_sde=True, sde_sample_freq=4)),
+}
+EVAL_EVERY = 5000
+EVAL_EPISODES = 20
+
+
+def log(msg):
+    print(f"peer_bench: {msg}", file=sys.stderr, flush=True)
+
+
+def load_avg():
+    return os.getloadavg()[0]
+
+
+# ----------------------------------------------------------------------------- ours
+
+
+def dail_train(dail, out, name, toml):
+    """Runs `dail train` on a config; returns its summary and the process wall time."""
+    run = out / "ours" / name
+    cfg = out / "ours" / f"{name}.toml"
+    cfg.parent.mkdir(parents=True, exist_ok=True)
+    cfg.write_text(toml)
+    subprocess.run(["rm", "-rf", str(run)], check=True)
+    t0 = time.perf_counter()
+    subprocess.run([dail, "train", "--config", str(cfg), "--out", str(run), "--quiet"],
+                   check=True, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    summary = json.loads((run / "summary.json").read_text())
+    return summary, wall
+
+
+def ours_to_threshold(dail, out, env_id, algo, seed, actors, budget):
+    toml = (f'task = "{SHORT[env_id]}"\nalgo = "{algo}"\nseed = {seed}\nactors = {actors}\n'
+            f"[run]\ntotal_env_steps = {budget}\neval_every_steps = {EVAL_EVERY}\n"
+            f"eval_episodes = {EVAL_EPISODES}\nfinal_eval_episodes = {EVAL_EPISODES}\n"
+            f"target_return = {THRESHOLD[env_id]}\n")
+    s, process_wall = dail_train(dail, out, f"{algo}-{SHORT[env_id]}-s{seed}", toml)
+    return dict(reached=s["reached_target"], env_steps=s["env_steps_to_target"],
+                wall_s=s["wall_seconds_to_target"], process_wall_s=process_wall,
+                final_eval=s["eval_mean"], budget=budget)
+
+
+def ours_env_steps_per_s(dail):
+    lines = subprocess.run([dail, "bench", "--only", "env/", "--seconds", "2"], check=True,
+                           cwd=ROOT, capture_output=True, text=True).stdout.splitlines()
+    out = {}
+    for line in lines:
+        r = json.loads(line)
+        env_id = r["bench"].split("/", 1)[1]
+        if env_id in THRESHOLD:
+            out[env_id] = r["steps_per_cpu_s"]
+    return out
+
+
+# ----------------------------------------------------------------------------- theirs
+
+
+def theirs_env_steps_per_s(env_id, seconds=2.0):
+    """`env.step` steps per CPU second of `gymnasium.make(env_id)` (its default wrappers)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(4096)]
+    steps, t0 = 0, time.process_time()
+    while time.process_time() - t0 < seconds:
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        steps += len(actions)
+    return steps / (time.process_time() - t0)
+
+
+class Stopped(Exception):
+    pass
+
+
+def theirs_trpo(env_id, seed, budget):
+    import torch
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize, sync_envs_normalization
+
+    torch.manual_seed(seed)
+    z = ZOO[env_id]
+    t0 = time.perf_counter()
+    env = make_vec_env(env_id, n_envs=z["n_envs"], seed=seed)
+    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 1000)
+    if z["normalize"]:
+        env = VecNormalize(env, gamma=z["kwargs"].get("gamma", 0.99))
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False)
+    model = TRPO("MlpPolicy", env, seed=seed, verbose=0, **z["kwargs"])
+    state = dict(next_eval=EVAL_EVERY, reached=None)
+
+    class Eval(BaseCallback):
+        def _on_step(self):
+            if self.num_timesteps >= state["next_eval"]:
+                while state["next_eval"] <= self.num_timesteps:
+                    state["next_eval"] += EVAL_EVERY
+                if z["normalize"]:
+                    sync_envs_normalization(env, eval_env)
+                mean, _ = evaluate_policy(model, eval_env, n_eval_episodes=EVAL_EPISODES,
+                                          deterministic=True)
+                if mean >= THRESHOLD[env_id]:
+                    state["reached"] = (self.num_timesteps, time.perf_counter() - t0, mean)
+                    return False
+            return True
+
+    model.learn(total_timesteps=budget, callback=Eval())
+    r = state["reached"]
+    return dict(reached=r is not None, env_steps=r and r[0], wall_s=r and r[1],
+                process_wall_s=time.perf_counter() - t0, budget=budget)
+
+
+def demo_transitions(path):
+    import numpy as np
+    from imitation.data.types import Transitions
+
+    d = np.load(path)
+    obs, acts = d["observations"], d["actions"].reshape(-1).astype(np.int64)
+    starts, lengths = d["episode_starts"], d["episode_lengths"]
+    next_obs = np.empty_like(obs)
+    dones = np.zeros(len(obs), dtype=bool)
+    for s, n in zip(starts, lengths):
+        next_obs[s:s + n - 1] = obs[s + 1:s + n]
+        next_obs[s + n - 1] = obs[s + n - 1]  # the set stores no final observation
+        dones[s + n - 1] = True
+    return Transitions(obs=obs, acts=acts, infos=np.array([{}] * len(obs)), next_obs=next_obs,
+                       dones=dones)
+
+
+def theirs_gail(seed, budget):
+    """imitation's documented GAIL-on-CartPole setup (PPO learner, BasicRewardNet)."""
+    import numpy as np
+    import torch
+    from imitation.algorithms.adversarial.gail import GAIL
+    from imitation.data.wrappers import RolloutInfoWrapper
+    from imitation.rewards.reward_nets import BasicRewardNet
+    from imitation.util.networks import RunningNorm
+    from imitation.util.util import make_vec_env
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.ppo import MlpPolicy
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    env = make_vec_env("CartPole-v1", rng=rng, n_envs=8,
+                       post_wrappers=[lambda e, _: RolloutInfoWrapper(e)])
+    eval_env = make_vec_env("CartPole-v1", rng=rng, n_envs=1)
+    learner = PPO(env=env, policy=MlpPolicy, batch_size=64, ent_coef=0.0, learning_rate=4e-4,
+                  gamma=0.95, n_epochs=5, seed=seed)
+    reward_net = BasicRewardNet(observation_space=env.observation_space,
+                                action_space=env.action_space,
+                                normalize_input_layer=RunningNorm)
+    trainer = GAIL(demonstrations=demo_transitions(ROOT / "demos" / "cartpole.npz"),
+                   demo_batch_size=1024, gen_replay_buffer_capacity=512,
+                   n_disc_updates_per_round=8, venv=env, gen_algo=learner,
+                   reward_net=reward_net, allow_variable_horizon=True)
+    round_steps = trainer.gen_train_timesteps
+    steps, reached = 0, None
+    while steps < budget:
+        trainer.train(round_steps)
+        steps += round_steps
+        mean, _ = evaluate_policy(learner, eval_env, n_eval_episodes=EVAL_EPISODES,
+                                  deterministic=True)
+        if mean >= THRESHOLD["CartPole-v1"]:
+            reached = (steps, time.perf_counter() - t0, mean)
+            break
+    return dict(reached=reached is not None, env_steps=reached and reached[0],
+                wall_s=reached and reached[1], process_wall_s=time.perf_counter() - t0,
+                budget=budget, round_steps=round_steps)
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def mean(xs):
+    xs = [x for x in xs if x is not None]
+    return sum(xs) / len(xs) if xs else None
+
+
+def fmt(x, digits=1):
+    return "—" if x is None else f"{x:,.{digits}f}"
+
+
+def ratio(theirs, ours):
+    return "—" if theirs is None or not ours else f"{theirs / ours:.1f}×"
+
+
+def markdown(res):
+    md = [f"Load (1-min average) before: {res['load_before']:.2f}, after: "
+          f"{res['load_after']:.2f}. Seeds {res['seeds']}. Means over the seeds that reached the "
+          "threshold (reached/total in brackets).\n",
+          "| env | dail steps/s per core | gymnasium steps/s per core | ratio |",
+          "|---|---|---|---|"]
+    for env_id, (o, t) in res["env_steps_per_s"].items():
+        md.append(f"| {env_id} | {fmt(o, 0)} | {fmt(t, 0)} | {ratio(o, t)} |")
+    md += ["", "| run | threshold | dail env steps | dail wall s | theirs env steps | theirs wall s "
+           "| wall ratio (theirs / dail) | steps ratio (theirs / dail) |",
+           "|---|---|---|---|---|---|---|---|"]
+    for name, rows in res["runs"].items():
+        o, t = rows["ours"], rows["theirs"]
+        n_o = sum(r["reached"] for r in o)
+        n_t = sum(r["reached"] for r in t)
+        os_, ow = mean([r["env_steps"] for r in o]), mean([r["wall_s"] for r in o])
+        ts, tw = mean([r["env_steps"] for r in t]), mean([r["wall_s"] for r in t])
+        md.append(f"| {name} | {rows['threshold']} | {fmt(os_, 0)} ({n_o}/{len(o)}) | {fmt(ow, 2)} "
+                  f"| {fmt(ts, 0)} ({n_t}/{len(t)}) | {fmt(tw, 2)} | {ratio(tw, ow)} | "
+                  f"{ratio(ts, os_)} |")
+    return "\n".join(md) + "\n"
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--dail", default=str(ROOT / "target" / "release" / "dail"))
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--envs", nargs="+", default=list(THRESHOLD))
+    p.add_argument("--actors", type=int, default=2, help="dail actor processes")
+    p.add_argument("--budget", type=int, default=200_000, help="env steps per TRPO run at most")
+    p.add_argument("--gail-budget", type=int, default=500_000)
+    p.add_argument("--no-gail", action="store_true")
+    p.add_argument("--out", type=Path, default=ROOT / "runs" / "peer")
+    a = p.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    import torch
+
+    torch.set_num_threads(1)  # one BLAS thread, as dail's processes
+    res = dict(load_before=load_avg(), seeds=a.seeds, runs={}, env_steps_per_s={})
+    log("env step rates")
+    ours_sps = ours_env_steps_per_s(a.dail)
+    for env_id in a.envs:
+        res["env_steps_per_s"][env_id] = (ours_sps.get(env_id), theirs_env_steps_per_s(env_id))
+    for env_id in a.envs:
+        rows = dict(threshold=THRESHOLD[env_id], ours=[], theirs=[])
+        for seed in a.seeds:
+            log(f"TRPO {env_id} seed {seed}: dail")
+            rows["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed, a.actors,
+                                                  a.budget))
+            log(f"TRPO {env_id} seed {seed}: sb3-contrib")
+            rows["theirs"].append(theirs_trpo(env_id, seed, a.budget))
+        res["runs"][f"TRPO {env_id}"] = rows
+    if not a.no_gail:
+        rows = dict(threshold=THRESHOLD["CartPole-v1"], ours=[], theirs=[])
+        for seed in a.seeds:
+            log(f"GAIL CartPole-v1 seed {seed}: dail")
+            rows["ours"].append(ours_to_threshold(a.dail, a.out, "CartPole-v1", "gail", seed,
+                                                  a.actors, a.gail_budget))
+            log(f"GAIL CartPole-v1 seed {seed}: imitation")
+            with contextlib.redirect_stdout(sys.stderr):  # imitation's log tables
+                rows["theirs"].append(theirs_gail(seed, a.gail_budget))
+        res["runs"]["GAIL CartPole-v1 (20 demos)"] = rows
+    res["load_after"] = load_avg()
+    import gymnasium
+    import imitation
+    import sb3_contrib
+    import stable_baselines3
+
+    res["versions"] = dict(gymnasium=gymnasium.__version__, torch=torch.__version__,
+                           stable_baselines3=stable_baselines3.__version__,
+                           sb3_contrib=sb3_contrib.__version__, imitation=imitation.__version__)
+    (a.out / "peer.json").write_text(json.dumps(res, indent=2) + "\n")
+    md = markdown(res)
+    (a.out / "peer.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
