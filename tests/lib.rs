@@ -65,6 +65,23 @@ pub fn train_ok(cfg: &Path, run: &Path, watchdog: Duration) -> Output {
     out
 }
 
+/// `dail eval --run RUN --episodes 100 --json`, which must succeed.
+pub fn eval_ok(run: &Path, watchdog: Duration) -> Output {
+    let out = run_dail(
+        &[
+            "eval",
+            "--run",
+            run.to_str().expect("utf-8 path"),
+            "--episodes",
+            "100",
+            "--json",
+        ],
+        watchdog,
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    out
+}
+
 pub fn run_dail_env(args: &[&str], env: &[(&str, &str)], watchdog: Duration) -> Output {
     let mut child = Command::new(dail_bin())
         .args(args)

@@ -25,7 +25,7 @@ use serde_json::{json, Map, Value};
 
 use crate::dail_gan::{ActionKind, DailGan, DomainDims, Transitions};
 use crate::error::LearnerError;
-use crate::gama_pa::GamaPa;
+use crate::gama_pa::{GamaPa, GamaPaInputs};
 use crate::rollout::Batch;
 
 /// Demonstration rows with their within-episode step indices.
@@ -157,16 +157,16 @@ impl Algo {
                 // `dail demos` records in the nominal physics; a shifted learner domain (the
                 // Adroit tasks) has no demonstrations of its own.
                 let in_domain = cfg.learner_domain == DomainConfig::default();
-                Algo::GamaPa(Box::new(GamaPa::new(
-                    cfg.gama_pa.clone(),
-                    cfg.bc.clone(),
-                    cfg.policy.clone(),
-                    e,
-                    domain(expert),
-                    l,
-                    domain(learner),
-                    in_domain,
-                )))
+                Algo::GamaPa(Box::new(GamaPa::new(GamaPaInputs {
+                    cfg: cfg.gama_pa.clone(),
+                    bc: cfg.bc.clone(),
+                    policy: cfg.policy.clone(),
+                    expert: e,
+                    expert_dims: domain(expert),
+                    learner: l,
+                    learner_dims: domain(learner),
+                    learner_demos_in_domain: in_domain,
+                })))
             }
             "dail-gan" => {
                 let rows = DemoRows::load(&cfg.demos.expert, expert, cfg.demos.max_episodes)?;

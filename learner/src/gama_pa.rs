@@ -586,46 +586,40 @@ fn demo_pairs(rows: &DemoRows) -> Vec<usize> {
     out
 }
 
+/// What GAMA-PA learns from, besides the exploration rows.
+pub struct GamaPaInputs {
+    /// `[gama_pa]`.
+    pub cfg: GamaPaConfig,
+    /// π_y's behavioural cloning.
+    pub bc: BcConfig,
+    /// π_y's network and the observation normalisation.
+    pub policy: PolicyConfig,
+    /// Expert-domain demonstrations.
+    pub expert: DemoRows,
+    /// The expert domain's shape.
+    pub expert_dims: DomainDims,
+    /// Learner-domain alignment demonstrations.
+    pub learner: DemoRows,
+    /// The learner domain's shape.
+    pub learner_dims: DomainDims,
+    /// Whether `learner` was recorded under the learner domain's physics (then the dynamics
+    /// model learns from it too).
+    pub learner_demos_in_domain: bool,
+}
+
 /// GAMA-PA's state in the learner process: the data, then (after [`GamaPa::fit`]) the
 /// adapted policy.
 pub struct GamaPa {
-    cfg: GamaPaConfig,
-    bc: BcConfig,
-    policy: PolicyConfig,
-    expert: DemoRows,
-    expert_dims: DomainDims,
-    learner: DemoRows,
-    learner_dims: DomainDims,
-    learner_demos_in_domain: bool,
+    inputs: GamaPaInputs,
     explored: Transitions,
     model: Option<GamaPaModel>,
 }
 
 impl GamaPa {
-    /// GAMA-PA from expert-domain demonstrations `expert` and learner-domain alignment
-    /// demonstrations `learner`; `learner_demos_in_domain` says whether the latter were
-    /// recorded under the learner domain's physics (then the dynamics model learns from them
-    /// too).
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        cfg: GamaPaConfig,
-        bc: BcConfig,
-        policy: PolicyConfig,
-        expert: DemoRows,
-        expert_dims: DomainDims,
-        learner: DemoRows,
-        learner_dims: DomainDims,
-        learner_demos_in_domain: bool,
-    ) -> Self {
+    /// GAMA-PA on `inputs`, with no exploration rows yet.
+    pub fn new(inputs: GamaPaInputs) -> Self {
         Self {
-            cfg,
-            bc,
-            policy,
-            expert,
-            expert_dims,
-            learner,
-            learner_dims,
-            learner_demos_in_domain,
+            inputs,
             explored: Transitions::default(),
             model: None,
         }
@@ -640,7 +634,7 @@ impl GamaPa {
 
     /// Exploration rows kept so far.
     pub fn explored_rows(&self) -> usize {
-        self.explored.obs.len() / self.learner_dims.obs_dim
+        self.explored.obs.len() / self.inputs.learner_dims.obs_dim
     }
 
     /// The adapted policy's model, once [`GamaPa::fit`] ran.
@@ -652,23 +646,24 @@ impl GamaPa {
     /// adapted policy's model.
     pub fn fit(&mut self, rng: &mut impl Rng) -> Result<&GamaPaModel, LearnerError> {
         let t0 = std::time::Instant::now();
-        let cfg = self.cfg.clone();
-        let (dx, dy) = (self.learner_dims.obs_dim, self.expert_dims.obs_dim);
-        let xa = self.learner_dims.action.raw_width();
+        let inp = &self.inputs;
+        let cfg = inp.cfg.clone();
+        let (dx, dy) = (inp.learner_dims.obs_dim, inp.expert_dims.obs_dim);
+        let xa = inp.learner_dims.action.raw_width();
         let b = cfg.batch;
 
         // 2. π_y by behavioural cloning on the expert-domain demonstrations.
-        let e = &self.expert.demos;
-        let head = match &self.expert_dims.action {
+        let e = &inp.expert.demos;
+        let head = match &inp.expert_dims.action {
             ActionKind::Discrete(n) => ActionHead::Categorical { n: *n },
             ActionKind::Continuous { dim, .. } => ActionHead::Gaussian { dim: *dim },
         };
         let mut pi = Policy::new(
             dy,
             head.clone(),
-            &self.policy.hidden,
-            self.policy.activation,
-            self.policy.log_std_init,
+            &inp.policy.hidden,
+            inp.policy.activation,
+            inp.policy.log_std_init,
             rng,
         );
         let bc = crate::bc::train(
@@ -676,18 +671,18 @@ impl GamaPa {
             &e.observations,
             &e.actions,
             e.rows(),
-            &self.bc,
-            &self.policy,
+            &inp.bc,
+            &inp.policy,
             rng,
         );
         let ze = bc.norm.apply_strided(&e.observations, dy, 0, e.rows());
-        let expert_pairs = demo_pairs(&self.expert);
+        let expert_pairs = demo_pairs(&inp.expert);
 
         // 3. The learner-domain dynamics model.
-        let l = &self.learner.demos;
+        let l = &inp.learner.demos;
         let mut dyn_data = self.explored.clone();
-        if self.learner_demos_in_domain {
-            for t in demo_pairs(&self.learner) {
+        if inp.learner_demos_in_domain {
+            for t in demo_pairs(&inp.learner) {
                 dyn_data
                     .obs
                     .extend_from_slice(&l.observations[t * dx..(t + 1) * dx]);
@@ -711,11 +706,11 @@ impl GamaPa {
         let mut rms = RunningMeanStd::new(dx);
         rms.update_strided(&dyn_data.obs, dx, n_dyn);
         rms.update_strided(&l.observations, dx, l.rows());
-        let norm_x = rms.snapshot(self.policy.obs_clip, self.policy.normalize_obs);
+        let norm_x = rms.snapshot(inp.policy.obs_clip, inp.policy.normalize_obs);
         let zd = norm_x.apply_strided(&dyn_data.obs, dx, 0, n_dyn);
         let zd_next = norm_x.apply_strided(&dyn_data.next_obs, dx, 0, n_dyn);
-        let ad = encode_learner_actions(&self.learner_dims.action, &dyn_data.actions, n_dyn);
-        let mut nets = Nets::new(&cfg, pi, self.learner_dims.action.clone(), dx, rng);
+        let ad = encode_learner_actions(&inp.learner_dims.action, &dyn_data.actions, n_dyn);
+        let mut nets = Nets::new(&cfg, pi, inp.learner_dims.action.clone(), dx, rng);
         let mut delta = RunningMeanStd::new(dx);
         let deltas: Vec<f32> = zd_next.iter().zip(&zd).map(|(a, b)| a - b).collect();
         delta.update_strided(&deltas, dx, n_dyn);
@@ -800,7 +795,7 @@ impl GamaPa {
             expert_policy: SavedNet::of(&nets.pi.net),
             expert_head: head,
             action_map: SavedNet::of(&nets.psi.net),
-            learner_action: match &self.learner_dims.action {
+            learner_action: match &inp.learner_dims.action {
                 ActionKind::Discrete(n) => SavedAction::Discrete(*n),
                 ActionKind::Continuous { low, high, .. } => SavedAction::Continuous {
                     low: low.clone(),

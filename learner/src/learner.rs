@@ -503,13 +503,8 @@ impl<S: Service> Learner<S> {
         let sps = (self.counters.env_steps - self.steps_at_last_update) as f64 / dt;
         self.last_update_at = Instant::now();
         self.steps_at_last_update = self.counters.env_steps;
-        let mut rec = json!({
-            "update": self.counters.updates,
-            "policy_version": self.version,
-            "env_steps": self.counters.env_steps,
-            "env_steps_trained": self.counters.env_steps_trained,
-            "wall_s": wall,
-            "charts/episodes": self.batch.episodes.len(),
+        let mut rec = self.record_head(wall);
+        let body = json!({
             "losses/policy_kl": stats.kl,
             "losses/surrogate_old": stats.surrogate_old,
             "losses/surrogate_new": stats.surrogate_new,
@@ -529,6 +524,9 @@ impl<S: Service> Learner<S> {
             "debug/skipped_updates": self.counters.skipped_updates,
             "transport/live_actors": self.live_actors(),
         });
+        for (k, v) in body.as_object().expect("an object") {
+            rec[k] = v.clone();
+        }
         if let Some(m) = ep_mean {
             rec["charts/episodic_return"] = json!(m);
         }
@@ -566,6 +564,18 @@ impl<S: Service> Learner<S> {
         Ok(())
     }
 
+    /// The index columns every `metrics.jsonl` record starts with, and the batch's episodes.
+    fn record_head(&self, wall: f64) -> serde_json::Value {
+        json!({
+            "update": self.counters.updates,
+            "policy_version": self.version,
+            "env_steps": self.counters.env_steps,
+            "env_steps_trained": self.counters.env_steps_trained,
+            "wall_s": wall,
+            "charts/episodes": self.batch.episodes.len(),
+        })
+    }
+
     /// GAMA-PA's "update": keep the batch as exploration rows for its dynamics model; the
     /// policy the actors run stays the untrained one (a new version only renews their quota).
     fn explore_for_gama_pa(&mut self, n: usize) -> Result<(), LearnerError> {
@@ -578,16 +588,10 @@ impl<S: Service> Learner<S> {
         self.counters.updates += 1;
         self.counters.env_steps_trained += n as u64;
         let wall = self.start.elapsed().as_secs_f64() + self.wall_offset;
-        self.metrics.write(&json!({
-            "update": self.counters.updates,
-            "policy_version": self.version,
-            "env_steps": self.counters.env_steps,
-            "env_steps_trained": self.counters.env_steps_trained,
-            "wall_s": wall,
-            "charts/episodes": self.batch.episodes.len(),
-            "gama_pa/exploration_rows": explored,
-            "transport/live_actors": self.live_actors(),
-        }))?;
+        let mut rec = self.record_head(wall);
+        rec["gama_pa/exploration_rows"] = json!(explored);
+        rec["transport/live_actors"] = json!(self.live_actors());
+        self.metrics.write(&rec)?;
         self.batch.clear();
         for a in self.actors.values_mut() {
             a.done_version = None;

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, scratch, show, train_ok, write_config};
+use dail_tests::{eval_ok, read_json, run_dail, scratch, show, train_ok, write_config};
 
 /// TRPO on CartPole-v1 with two actor processes reaches the 475 threshold, `dail eval`
 /// re-evaluates the saved policy, and every run file is there.
@@ -82,18 +82,7 @@ fn trpo_cartpole_two_actors_reaches_threshold() {
         "the synchronous protocol drops nothing: {s}"
     );
 
-    let ev = run_dail(
-        &[
-            "eval",
-            "--run",
-            run.to_str().unwrap(),
-            "--episodes",
-            "100",
-            "--json",
-        ],
-        Duration::from_secs(120),
-    );
-    assert!(ev.status.success(), "{}", show(&ev));
+    let ev = eval_ok(&run, Duration::from_secs(120));
     let e: serde_json::Value = serde_json::from_slice(&ev.stdout).expect("JSON from dail eval");
     assert_eq!(e["eval_episodes"], 100);
     // Same policy, same evaluation seed: the same number.
@@ -267,18 +256,7 @@ fn gama_pa_aligns_and_adapts_through_real_processes() {
             .all(|r| r["gama_pa/exploration_rows"].as_u64().is_some()),
         "every record counts the exploration rows"
     );
-    let out = run_dail(
-        &[
-            "eval",
-            "--run",
-            run.to_str().unwrap(),
-            "--episodes",
-            "100",
-            "--json",
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    eval_ok(&run, Duration::from_secs(300));
     let e = read_json(&run.join("eval.json"));
     assert_eq!(
         e["eval_mean"], s["eval_mean"],
