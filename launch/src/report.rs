@@ -309,13 +309,14 @@ fn markdown(
     let _ = writeln!(
         md,
         "Mean ± std of the return over {} seeds × 100 deterministic episodes (learner domain).\n\
-         Command: `dail report --seeds {} --actors {} --out {}`{}. Paper: Nguyen Duc et al. 2021, Table 3 \
+         Command: `dail report --seeds {} --actors {} --out {}{}`. Paper: Nguyen Duc et al. 2021, Table 3 \
          (Door, Hammer: Table 4).\n",
         a.seeds.len(),
         seeds.join(" "),
         a.actors,
         a.out.display(),
-        if a.tasks.is_empty() { String::new() } else { format!(" --tasks {}", a.tasks.join(" ")) },
+        if a.tasks.is_empty() { String::new() } else { format!(" --tasks {}", a.tasks.join(" ")) }
+            + &if a.methods.is_empty() { String::new() } else { format!(" --methods {}", a.methods.join(" ")) },
     );
     let mut head = "| task | paper TRPO | paper GAMA-PA | paper DAIL-GAN |".to_string();
     let mut rule = "|---|---|---|---|".to_string();

@@ -247,7 +247,10 @@ fn dail_gan_door_short_run_through_real_processes() {
     );
     assert!(r.status.success(), "{}", show(&r));
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
-    assert!(md.contains("| door | 2449.00 | — | -33.51 |"), "{md}");
+    assert!(
+        md.contains("| door | 2449.06 ± 1175.25 | -65.19 ± 0.77 | -33.51 ± 8.87 |"),
+        "{md}"
+    );
     assert!(md.contains("Success rate (%"), "{md}");
     let results = read_json(&report.join("results.json"));
     assert!(
