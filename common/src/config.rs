@@ -235,7 +235,8 @@ pub struct BcConfig {
     /// the first rollout, initialise the policy and the observation normaliser by behavioural
     /// cloning on demonstrations (as DAPG does), then train as usual. `dail-gan` clones the
     /// expert-domain demonstrations (so both domains must share one environment: the Adroit
-    /// tasks), the others the learner-domain ones.
+    /// tasks), the others the learner-domain ones. The observation normaliser then stays the
+    /// demonstrations' for the whole run.
     pub warm_start: bool,
     /// Passes over the demonstrations.
     pub epochs: usize,

@@ -452,11 +452,15 @@ impl<S: Service> Learner<S> {
         };
         let update_s = t0.elapsed().as_secs_f64();
         // The normaliser moves after the update, so version v's policy and stats stay paired.
-        self.rms
-            .update_strided(&self.batch.obs, self.spec.obs_dim, n);
-        self.norm = self
-            .rms
-            .snapshot(self.cfg.policy.obs_clip, self.cfg.policy.normalize_obs);
+        // A BC warm start keeps the demonstrations' statistics: moving them would change the
+        // cloned policy's inputs under it.
+        if !self.cfg.bc.warm_start {
+            self.rms
+                .update_strided(&self.batch.obs, self.spec.obs_dim, n);
+            self.norm = self
+                .rms
+                .snapshot(self.cfg.policy.obs_clip, self.cfg.policy.normalize_obs);
+        }
         self.version += 1;
         self.counters.updates += 1;
         self.counters.env_steps_trained += n as u64;
