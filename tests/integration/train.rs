@@ -270,6 +270,59 @@ fn gama_pa_aligns_and_adapts_through_real_processes() {
     assert!(show(&out).contains("gama_pa.json"), "{}", show(&out));
 }
 
+/// `[bc] warm_start`: the policy starts from BC on the demonstrations, and the normaliser stays
+/// theirs, so two short GAIL updates on CartPole still leave a policy near BC's (≈ 490), far
+/// above what 2,048 steps of GAIL from scratch reach (≈ 20–60).
+#[test]
+fn a_bc_warm_start_starts_from_the_cloned_policy() {
+    let root = format!("{}/..", env!("CARGO_MANIFEST_DIR"));
+    let dir = scratch("train-warm-start");
+    let cfg = write_config(
+        &dir,
+        &format!(
+            "task = \"cartpole\"\nalgo = \"gail\"\nactors = 1\n[bc]\nwarm_start = true\n\
+         [run]\ntotal_env_steps = 2048\n[demos]\nlearner = \"{root}/demos/cartpole.npz\"\n"
+        ),
+    );
+    let run = dir.join("run");
+    let out = train_ok(&cfg, &run, Duration::from_secs(600));
+    assert!(
+        show(&out).contains("behavioural cloning on 10000 demo rows"),
+        "{}",
+        show(&out)
+    );
+    let s = read_json(&run.join("summary.json"));
+    let mean = s["eval_mean"].as_f64().unwrap();
+    assert!(mean > 300.0, "warm-started GAIL scored {mean}");
+    // The normaliser is still the demonstrations' mean, not moved by the rollouts.
+    let demos = dail_common::demos::Demos::load(
+        std::path::Path::new(&format!("{root}/demos/cartpole.npz")),
+        &dail_common::demos::DemoExpectation {
+            env_id: "CartPole-v1",
+            obs_dim: 4,
+            act_dim: 1,
+            discrete_actions: Some(2),
+        },
+    )
+    .unwrap();
+    let saved = read_json(&run.join("final_policy.json"));
+    for j in 0..4 {
+        let demo_mean = demos
+            .observations
+            .iter()
+            .skip(j)
+            .step_by(4)
+            .map(|&x| f64::from(x))
+            .sum::<f64>()
+            / demos.rows() as f64;
+        let kept = saved["normalizer"]["mean"][j].as_f64().unwrap();
+        assert!(
+            (kept - demo_mean).abs() < 1e-4,
+            "obs {j}: normaliser mean {kept}, demos {demo_mean}"
+        );
+    }
+}
+
 /// `--serial` runs learner and actors in one process on a fixed schedule: two runs with the
 /// same seed end with bit-identical parameters.
 #[test]
