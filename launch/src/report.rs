@@ -30,9 +30,14 @@ pub struct Method {
 
 /// The 200k-step budget and BC warm start of the `-bc` methods (Adroit: DAPG-style).
 const WARM: &str = "[bc]\nwarm_start = true\n[run]\ntotal_env_steps = 200000\n";
+/// `dail-gan-coop` with a BC warm start and no domain flag (with a cooperative F the flag would
+/// let D separate the rows by domain alone; see docs/dail-gan.md, Door and Hammer).
+const COOP_WARM: &str = "[bc]\nwarm_start = true\n[run]\ntotal_env_steps = 200000\n\
+    [dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\n\
+    domain_flag = false\n";
 
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 14] = [
+pub const METHODS: [Method; 15] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -103,6 +108,12 @@ pub const METHODS: [Method; 14] = [
         label: "dail-gan-bc",
         algo: "dail-gan",
         toml: WARM,
+        same_env_only: true,
+    },
+    Method {
+        label: "dail-gan-coop-bc",
+        algo: "dail-gan",
+        toml: COOP_WARM,
         same_env_only: true,
     },
     Method {
