@@ -232,7 +232,8 @@ def ratio(theirs, ours):
 
 def markdown(res):
     md = [f"Load (1-min average) before: {res['load_before']:.2f}, after: "
-          f"{res['load_after']:.2f}. Seeds {res['seeds']}. Means over the seeds that reached the "
+          f"{res['load_after']:.2f}. TRPO seeds {res['seeds']}, GAIL seeds {res['gail_seeds']}. "
+          "Means over the seeds that reached the "
           "threshold (reached/total in brackets).\n",
           "| env | dail steps/s per core | gymnasium steps/s per core | ratio |",
           "|---|---|---|---|"]
@@ -261,6 +262,7 @@ def main():
     p.add_argument("--actors", type=int, default=2, help="dail actor processes")
     p.add_argument("--budget", type=int, default=200_000, help="env steps per TRPO run at most")
     p.add_argument("--gail-budget", type=int, default=500_000)
+    p.add_argument("--gail-seeds", type=int, nargs="+", help="GAIL's seeds (default: --seeds)")
     p.add_argument("--no-gail", action="store_true")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "peer")
     a = p.parse_args()
@@ -268,7 +270,8 @@ def main():
     import torch
 
     torch.set_num_threads(1)  # one BLAS thread, as dail's processes
-    res = dict(load_before=load_avg(), seeds=a.seeds, runs={}, env_steps_per_s={})
+    res = dict(load_before=load_avg(), seeds=a.seeds, gail_seeds=a.gail_seeds or a.seeds, runs={},
+               env_steps_per_s={})
     log("env step rates")
     ours_sps = ours_env_steps_per_s(a.dail)
     for env_id in a.envs:
@@ -284,7 +287,7 @@ def main():
         res["runs"][f"TRPO {env_id}"] = rows
     if not a.no_gail:
         rows = dict(threshold=THRESHOLD["CartPole-v1"], ours=[], theirs=[])
-        for seed in a.seeds:
+        for seed in a.gail_seeds or a.seeds:
             log(f"GAIL CartPole-v1 seed {seed}: dail")
             rows["ours"].append(ours_to_threshold(a.dail, a.out, "CartPole-v1", "gail", seed,
                                                   a.actors, a.gail_budget))
