@@ -71,12 +71,12 @@ pub fn actor(a: ActorRoleArgs) -> Result<()> {
     tracing::debug!(actor = a.id, ?stats, "actor done");
     let pct = |d: std::time::Duration| 100.0 * d.as_secs_f64() / stats.wall.as_secs_f64().max(1e-9);
     tracing::info!(
-        "actor {} done: peak resident memory {:.1} MiB; {:.1} s wall: transport {:.3} s ({:.2} %), \
+        "actor {} done: peak resident memory {:.1} MiB; {:.1} s wall: transport {:.3} ms ({:.2} %), \
          env + policy {:.2} s ({:.1} %), the rest waiting for weights",
         a.id,
         dail_learner::run_files::peak_rss_mib(),
         stats.wall.as_secs_f64(),
-        stats.transport.as_secs_f64(),
+        1e3 * stats.transport.as_secs_f64(),
         pct(stats.transport),
         stats.collect.as_secs_f64(),
         pct(stats.collect)

@@ -57,8 +57,8 @@ fn trpo_cartpole_two_actors_reaches_threshold() {
                 .parse()
                 .unwrap()
         };
-        let (wall, transport) = (secs("MiB;"), secs("transport"));
-        assert!(transport > 0.0 && transport < wall, "{l}");
+        let (wall_s, transport_ms) = (secs("MiB;"), secs("transport"));
+        assert!(transport_ms > 0.0 && transport_ms / 1e3 < wall_s, "{l}");
     }
     for key in [
         "task",
