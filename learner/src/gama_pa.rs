@@ -507,16 +507,17 @@ impl Nets {
     }
 
     /// The gradients of `adversarial + w · reconstruction` with respect to φ's and ψ's
-    /// parameters on learner rows `z` (alignment actions `a_raw`), and the two losses.
+    /// parameters on learner rows `z` (alignment actions `a_raw`), and the two losses; `c` is
+    /// [`Nets::chain`] of `z` under the current φ and ψ.
     fn map_gradients(
         &self,
         z: &[f32],
+        c: &Chain,
         a_raw: &[f32],
         w: f32,
         b: usize,
     ) -> (Vec<f32>, Vec<f32>, f64, f64) {
-        let c = self.chain(z, b);
-        let (adv, rec, mut g_r, g_logit) = self.map_losses(&c, a_raw, w, b);
+        let (adv, rec, mut g_r, g_logit) = self.map_losses(c, a_raw, w, b);
         let (dy, ay, dx, ax) = (self.dy, self.ay, self.dx, self.ax);
         let g_x = self.d.net.vjp(&c.x, b, &g_logit).grad_input;
         let width = 2 * dy + ay;
@@ -557,10 +558,10 @@ impl Nets {
         (g_phi, v_psi.grad_params, adv, rec)
     }
 
-    /// One step of φ and ψ on learner rows `z` (alignment actions `a_raw`); returns the
-    /// (adversarial, reconstruction) losses before the step.
-    fn map_step(&mut self, z: &[f32], a_raw: &[f32], w: f32, b: usize) -> (f64, f64) {
-        let (g_phi, g_psi, adv, rec) = self.map_gradients(z, a_raw, w, b);
+    /// One step of φ and ψ on learner rows `z` (alignment actions `a_raw`, `c` their
+    /// [`Nets::chain`]); returns the (adversarial, reconstruction) losses before the step.
+    fn map_step(&mut self, z: &[f32], c: &Chain, a_raw: &[f32], w: f32, b: usize) -> (f64, f64) {
+        let (g_phi, g_psi, adv, rec) = self.map_gradients(z, c, a_raw, w, b);
         self.phi.step(&g_phi);
         self.psi.step(&g_psi);
         (adv, rec)
@@ -758,9 +759,10 @@ impl GamaPa {
             let il = draw(rng, l.rows());
             let z = gather(&zl, dx, &il);
             let a = gather(&l.actions, xa, &il);
-            let fake = nets.chain(&z, b).x;
-            let (ld, dr, df) = nets.d_step(&real, &fake, b);
-            let (adv, rec) = nets.map_step(&z, &a, cfg.reconstruction_weight, b);
+            // D's step leaves φ and ψ as they are, so the maps' step reuses the same chain.
+            let fake = nets.chain(&z, b);
+            let (ld, dr, df) = nets.d_step(&real, &fake.x, b);
+            let (adv, rec) = nets.map_step(&z, &fake, &a, cfg.reconstruction_weight, b);
             if it == 0 {
                 rec_first = rec;
             }
@@ -897,7 +899,8 @@ mod tests {
             };
             let first = loss(&n);
             for _ in 0..20 {
-                n.map_step(&z, &a, 1.0, b);
+                let c = n.chain(&z, b);
+                n.map_step(&z, &c, &a, 1.0, b);
             }
             let after = loss(&n);
             assert!(after < first, "{learner:?}: {first} -> {after}");
@@ -926,7 +929,8 @@ mod tests {
                 let (adv, rec, ..) = n.map_losses(&c, &a, 0.7, b);
                 adv + 0.7 * rec
             };
-            let (g_phi, g_psi, ..) = n.map_gradients(&z, &a, 0.7, b);
+            let c = n.chain(&z, b);
+            let (g_phi, g_psi, ..) = n.map_gradients(&z, &c, &a, 0.7, b);
             for which in 0..2 {
                 let (base, grad) = match which {
                     0 => (n.phi.params.clone(), &g_phi),
