@@ -37,6 +37,11 @@ ZOO = {
     "Pendulum-v1": dict(n_envs=2, normalize=False, kwargs=dict(
         n_steps=1024, gamma=0.9, n_critic_updates=15, use_sde=True, sde_sample_freq=4)),
 }
+# Our side runs each task's defaults; these envs also run once more with a setting of ours
+# tuned for them (the zoo's entries are tuned too), reported as a separate row beside the same
+# sb3-contrib runs. Pendulum's default batch of 2,048 steps per update mirrors the zoo's
+# (2 envs × n_steps 1024); 1,024 needs about half the env steps.
+OURS_TUNED = {"Pendulum-v1": "[trpo]\nbatch_steps = 1024\n"}
 EVAL_EVERY = 5000
 EVAL_EPISODES = 20
 
@@ -67,12 +72,13 @@ def dail_train(dail, out, name, toml):
     return summary, wall
 
 
-def ours_to_threshold(dail, out, env_id, algo, seed, actors, budget):
+def ours_to_threshold(dail, out, env_id, algo, seed, actors, budget, extra=""):
     toml = (f'task = "{SHORT[env_id]}"\nalgo = "{algo}"\nseed = {seed}\nactors = {actors}\n'
             f"[run]\ntotal_env_steps = {budget}\neval_every_steps = {EVAL_EVERY}\n"
             f"eval_episodes = {EVAL_EPISODES}\nfinal_eval_episodes = {EVAL_EPISODES}\n"
-            f"target_return = {THRESHOLD[env_id]}\n")
-    s, process_wall = dail_train(dail, out, f"{algo}-{SHORT[env_id]}-s{seed}", toml)
+            f"target_return = {THRESHOLD[env_id]}\n{extra}")
+    tag = "-tuned" if extra else ""
+    s, process_wall = dail_train(dail, out, f"{algo}-{SHORT[env_id]}{tag}-s{seed}", toml)
     return dict(reached=s["reached_target"], env_steps=s["env_steps_to_target"],
                 wall_s=s["wall_seconds_to_target"], process_wall_s=process_wall,
                 final_eval=s["eval_mean"], budget=budget)
@@ -233,6 +239,7 @@ def ratio(theirs, ours):
 def markdown(res):
     md = [f"Load (1-min average) before: {res['load_before']:.2f}, after: "
           f"{res['load_after']:.2f}. TRPO seeds {res['seeds']}, GAIL seeds {res['gail_seeds']}. "
+          f"torch threads: {res.get('torch_threads', 1)}. "
           "Means over the seeds that reached the "
           "threshold (reached/total in brackets).\n",
           "| env | dail steps/s per core | gymnasium steps/s per core | ratio |",
@@ -265,12 +272,14 @@ def main():
     p.add_argument("--gail-seeds", type=int, nargs="+", help="GAIL's seeds (default: --seeds)")
     p.add_argument("--no-gail", action="store_true")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "peer")
+    p.add_argument("--torch-threads", type=int, default=os.cpu_count() or 1,
+                   help="torch's intra-op threads (dail's learner uses one per core)")
     a = p.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     import torch
 
-    torch.set_num_threads(1)  # one BLAS thread, as dail's processes
-    res = dict(load_before=load_avg(), seeds=a.seeds, gail_seeds=a.gail_seeds or a.seeds, runs={},
+    torch.set_num_threads(a.torch_threads)
+    res = dict(load_before=load_avg(), seeds=a.seeds, torch_threads=a.torch_threads, gail_seeds=a.gail_seeds or a.seeds, runs={},
                env_steps_per_s={})
     log("env step rates")
     ours_sps = ours_env_steps_per_s(a.dail)
@@ -285,6 +294,15 @@ def main():
             log(f"TRPO {env_id} seed {seed}: sb3-contrib")
             rows["theirs"].append(theirs_trpo(env_id, seed, a.budget))
         res["runs"][f"TRPO {env_id}"] = rows
+        if env_id in OURS_TUNED:
+            extra = OURS_TUNED[env_id]
+            tuned = dict(threshold=THRESHOLD[env_id], theirs=rows["theirs"], ours=[])
+            for seed in a.seeds:
+                log(f"TRPO {env_id} seed {seed}: dail with {extra!r}")
+                tuned["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed,
+                                                       a.actors, a.budget, extra))
+            setting = extra.strip().replace("\n", " ")
+            res["runs"][f"TRPO {env_id}, dail `{setting}`"] = tuned
     if not a.no_gail:
         rows = dict(threshold=THRESHOLD["CartPole-v1"], ours=[], theirs=[])
         for seed in a.gail_seeds or a.seeds:

@@ -144,6 +144,11 @@ pub struct RunConfig {
     pub checkpoint_every_updates: u64,
     /// Checkpoints kept in `<run>/checkpoints` (0: all).
     pub keep_checkpoints: usize,
+    /// Threads the learner's network computations use (0: one per core). TRPO is on-policy:
+    /// the actors wait while the learner updates, so the update can have every core. Each
+    /// batch is cut into fixed 64-row chunks summed in row order, so results do not depend on
+    /// this number.
+    pub learner_threads: usize,
 }
 
 /// Rollout workers (actor processes).
@@ -357,6 +362,16 @@ impl Default for Config {
     }
 }
 
+impl RunConfig {
+    /// The learner's thread count: `learner_threads`, or the number of cores when 0.
+    pub fn learner_threads(&self) -> usize {
+        match self.learner_threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            n => n,
+        }
+    }
+}
+
 impl Default for RunConfig {
     fn default() -> Self {
         Self {
@@ -367,6 +382,7 @@ impl Default for RunConfig {
             final_eval_episodes: 100,
             checkpoint_every_updates: 10,
             keep_checkpoints: 3,
+            learner_threads: 0,
         }
     }
 }

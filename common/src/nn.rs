@@ -8,19 +8,26 @@
 //! # Why run-time widths
 //! dfdx 0.13's `nn` layers (`Linear<I, O>` and friends) are sized at compile time,
 //! but our layer widths come from configuration files. Its tensors, however, accept
-//! `usize` dimensions, so an [`Mlp`] is a list of `(usize, usize)` weight and
-//! `(usize,)` bias tensors on [`dfdx::tensor::Cpu`]; the matrix products go through
-//! dfdx's `gemm` kernels.
+//! `usize` dimensions, so an [`Mlp`] keeps each weight as `(usize, usize)` tensors on
+//! [`dfdx::tensor::Cpu`], and every matrix product goes through dfdx's matmul (its
+//! `gemm` kernels).
 //!
 //! # Derivatives
-//! * [`Mlp::vjp`] (reverse mode) uses dfdx's tape: the input is traced, the forward
-//!   pass records its backward closures, and `sum(out ⊙ grad_out).backward()` yields
-//!   `dL/dθ` and `dL/dx` in one sweep.
-//! * [`Mlp::jvp`] (forward mode) does not exist in dfdx (nor do second-order
-//!   gradients), so it is written by hand with dfdx ops: for each layer
-//!   `z = h Wᵀ + b`, `dz = h dWᵀ + dh Wᵀ + db`, `h' = act(z)`, `dh' = act'(z) ⊙ dz`
-//!   (relu: step function; tanh: `4 s (1 − s)`, see below). Together the two give
-//!   exact Fisher-vector products `Jᵀ M J t` for TRPO without finite differences.
+//! dfdx has no forward mode and no second-order gradients, and its tape costs more
+//! than the products themselves at our sizes (a fresh buffer and a closure per
+//! element-wise op), so both modes are written out here, with dfdx doing the products:
+//! * [`Mlp::vjp`] (reverse mode): the forward pass keeps each layer's output `h_k`;
+//!   going back, `dW_k = gᵀ h_k`, `db_k = Σ_rows g`, `g ← (g W_k) ⊙ act'(h_k)`.
+//!   [`Mlp::param_grad`] skips the last product (`dL/dx`), and
+//!   [`Mlp::param_grad_with`] takes the output gradient as a function of the output,
+//!   so a regression step needs one forward pass, not two.
+//! * [`Mlp::jvp`] (forward mode): for each layer `z = h Wᵀ + b`,
+//!   `dz = h dWᵀ + dh Wᵀ + db`, `h' = act(z)`, `dh' = act'(z) ⊙ dz`.
+//!
+//! Both take the activation's derivative from its output (tanh: `1 − h²`; relu:
+//! `[h > 0]`, 0 at the kink), so they are exact adjoints of each other to f32
+//! precision, and together give exact Fisher-vector products `Jᵀ M J t` for TRPO
+//! without finite differences.
 //!
 //! # Flat parameter order
 //! [`Mlp::params`], [`Mlp::set_params`], `grad_params` of [`Mlp::vjp`] and the
@@ -29,50 +36,47 @@
 //! `torch.nn.Linear` convention, so `W[o][i]` is at `o * in + i`) and `bi` has
 //! `out` entries.
 //!
-//! # Threads
-//! dfdx's CPU matmul asks rayon for `rayon::current_num_threads()` and hands that
-//! to `gemm`, which splits large products (about 600k multiply-adds and up) over
-//! the *global* rayon pool; the first matmul initialises that pool with one thread
-//! per core if nobody did before. Call [`pin_threads`] once at process start to
-//! choose the size instead (e.g. 1 in actor processes, so many actors do not
-//! oversubscribe the machine). Inside a custom rayon pool, that pool's size is
-//! used.
+//! # Chunks and threads
+//! Every call cuts its batch into chunks of [`CHUNK_ROWS`] rows and runs them on
+//! rayon's pool — in parallel when the pool has more than one thread — then joins
+//! the results in row order (outputs concatenated, parameter gradients summed chunk
+//! by chunk). The result is therefore bit-identical whatever the thread count (a unit
+//! test checks it), and every buffer is chunk-sized, so `malloc` serves it from its
+//! free lists (no `mmap` and page faults on first touch, as whole-batch buffers of
+//! 2,048 rows had).
 //!
-//! Each [`Mlp`] owns its own dfdx devices; cloning an `Mlp` gives the clone fresh
-//! devices and a private copy of the weights, so clones used on different threads
-//! share no locks. An `Mlp` is `Send + Sync`.
+//! dfdx's matmul asks rayon for `rayon::current_num_threads()` and hands that to
+//! `gemm`, which would also split large products over the *global* pool; the first
+//! matmul initialises that pool with one thread per core if nobody did before. Call
+//! [`pin_threads`] once at process start to choose the size instead: actors use 1 (so
+//! many actors do not oversubscribe the machine), the learner `[run] learner_threads`
+//! (default: one per core; the actors wait for its update, so the cores are free).
+//! Inside a custom rayon pool, that pool's size is used.
+//!
+//! Each [`Mlp`] owns its own dfdx device; cloning an `Mlp` gives the clone a fresh
+//! device and a private copy of the weights. An `Mlp` is `Send + Sync`.
 //!
 //! # Performance notes (dfdx 0.13 on the CPU)
-//! * Weights are stored transposed (`[in, out]`, contiguous) so that `h · Wᵀ` is a
-//!   plain row-major product; a strided `Wᵀ` view is ~2.5× slower at batch 1.
-//! * Hidden `tanh` is computed as `2 σ(2z) − 1`: dfdx's `tanh` calls libm's
-//!   `tanhf` (~16 ns/element here) while `σ` uses `expf` (~3 ns). The result is
-//!   within ~1e-7 (absolute) of `tanh`, and both modes differentiate this very
-//!   composite, so `jvp` and `vjp` stay exact adjoints.
-//! * Large calls (`batch × widest layer >= 16384`) run on a second device with
-//!   dfdx's allocation cache on; otherwise every large intermediate is a fresh
-//!   `mmap` that page-faults on first touch (≈2× slower forward at batch 2048).
-//!   The cache holds about one call's working set, and is emptied whenever the
-//!   batch size changes, or by [`Mlp::release_buffers`].
-//! * Small calls stay on an uncached device: `malloc` beats the cache's locks.
-//! * Broadcast bias adds use dfdx's strided iterator (~1 ns/element), which is a
-//!   good share of a large forward pass; there is no fused `addmm` in dfdx.
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-use dfdx::shapes::{Axes2, Axis, HasShape, Rank0, Shape};
-use dfdx::tensor::{Cache, Cpu, NoneTape, OwnedTape, Tape, Tensor, Trace, ZerosTensor};
-use dfdx::tensor_ops::{Backward, BroadcastTo, PermuteTo, SumTo, TryMatMul};
+//! * Each weight is stored twice, as `Wᵀ` (`[in, out]`) for the forward products
+//!   and as `W` (`[out, in]`) for the backward ones, so both are plain row-major
+//!   products; a strided view is ~2.5× slower at batch 1, where gemm takes its gemv
+//!   path.
+//! * The bias add and the activation are one host loop over the product's output.
+//!   Hidden `tanh` is a rational approximation (Eigen's `float` fit, within 4e-7 of
+//!   `tanh`) that vectorises; libm's `tanhf` costs ~16 ns an element here. On x86-64
+//!   the loop runs in a copy compiled for AVX2 and FMA when the CPU has them.
+//! * Against the earlier tape-based version on this machine: a 2,048-row TRPO update
+//!   (conjugate gradient with Fisher-vector products plus the value fit) went from
+//!   0.28 s to 0.09 s on one thread; see BENCHMARKS.md for the figures.
+use dfdx::shapes::{Axes2, HasShape};
+use dfdx::tensor::{Cpu, NoneTape, Tensor, TensorFromVec, ZerosTensor};
+use dfdx::tensor_ops::{PermuteTo, TryMatMul};
 use rand::Rng;
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 
 /// A matrix on dfdx's CPU device.
 type Mat<T = NoneTape> = Tensor<(usize, usize), f32, Cpu, T>;
-/// A vector on dfdx's CPU device.
-type Vector = Tensor<(usize,), f32, Cpu>;
-
-/// Calls whose widest activation (`batch × max width`) has at least this many
-/// elements run on the caching work device (see [`Mlp`]'s field docs).
-const CACHE_MIN_ELEMS: usize = 16 * 1024;
 
 /// Hidden-layer nonlinearity of an [`Mlp`] (the output layer is always linear).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -126,13 +130,15 @@ fn expect_ok(r: Result<(), NnError>, what: &str) {
     }
 }
 
-/// One affine layer. The weight is stored *transposed*, `wt = Wᵀ` as a contiguous
-/// `[in, out]` matrix, so `h · wt` is a plain row-major product (2.5× faster than
-/// a strided `Wᵀ` view at batch 1, where gemm takes its gemv path); the flat API
-/// still uses torch's `[out, in]`.
+/// One affine layer. The weight is kept twice on dfdx's device: `wt = Wᵀ` as a contiguous
+/// `[in, out]` matrix for the forward products `h · Wᵀ`, and `w = W` as `[out, in]` (torch's
+/// layout, which is also the flat layout) for the backward products `g · W`; both are plain
+/// row-major products (gemm takes a slower path on strided operands at small batch). The
+/// bias stays on the host: it is added in the same pass as the activation.
 struct Layer {
     wt: Mat,
-    b: Vector,
+    w: Mat,
+    b: Vec<f32>,
 }
 
 /// Fully connected network, `sizes = [in, h1, ..., out]`, hidden activation
@@ -141,23 +147,17 @@ struct Layer {
 /// Weights live in dfdx tensors; all methods take and return flat `f32` slices.
 /// See the [module docs](self) for the flat parameter order.
 pub struct Mlp {
-    /// Holds the weights; also runs small calls. Its allocation cache is off:
-    /// small buffers are cheap to `malloc`, and the cache's locks are not.
+    /// Holds the weights and runs the products. Its allocation cache is off: every
+    /// buffer is at most one chunk ([`CHUNK_ROWS`] rows) wide, which `malloc` serves
+    /// without locks or page faults.
     dev: Cpu,
-    /// Runs large calls, with dfdx's allocation cache on: without it every large
-    /// intermediate is a fresh `mmap` and costs a page fault per 4 KiB on first
-    /// touch (≈2× slower forward at batch 2048).
-    work: Cpu,
-    /// Batch size of the last call on `work`; the cache is emptied when it
-    /// changes, so buffers of stale sizes do not pile up.
-    work_batch: AtomicUsize,
     sizes: Vec<usize>,
     hidden: Activation,
     layers: Vec<Layer>,
 }
 
 impl Clone for Mlp {
-    /// Deep copy onto fresh dfdx devices (no shared allocation cache or locks).
+    /// Deep copy onto a fresh dfdx device (a private copy of the weights).
     fn clone(&self) -> Self {
         Self::from_params(&self.sizes, self.hidden, &self.params()).expect("valid network")
     }
@@ -241,16 +241,13 @@ impl Mlp {
                 let (i, o) = (p[0], p[1]);
                 Layer {
                     wt: dev.zeros_like(&(i, o)),
-                    b: dev.zeros_like(&(o,)),
+                    w: dev.zeros_like(&(o, i)),
+                    b: vec![0.0; o],
                 }
             })
             .collect();
-        let work = Cpu::default();
-        work.enable_cache();
         let mut net = Self {
             dev,
-            work,
-            work_batch: AtomicUsize::new(0),
             sizes: sizes.to_vec(),
             hidden,
             layers,
@@ -289,14 +286,11 @@ impl Mlp {
     pub fn params(&self) -> Vec<f32> {
         let mut flat = vec![0.0; self.num_params()];
         let mut off = 0;
-        let mut buf = Vec::new();
         for l in &self.layers {
-            let (i, o) = *l.wt.shape();
-            buf.resize(i * o, 0.0);
-            l.wt.copy_into(&mut buf);
-            transpose_into(&buf, i, o, &mut flat[off..off + o * i]);
+            let (o, i) = *l.w.shape();
+            l.w.copy_into(&mut flat[off..off + o * i]);
             off += o * i;
-            l.b.copy_into(&mut flat[off..off + o]);
+            flat[off..off + o].copy_from_slice(&l.b);
             off += o;
         }
         flat
@@ -309,12 +303,14 @@ impl Mlp {
         let mut off = 0;
         let mut buf = Vec::new();
         for l in &mut self.layers {
-            let (i, o) = *l.wt.shape();
+            let (o, i) = *l.w.shape();
+            let w = &flat[off..off + o * i];
+            l.w.copy_from(w);
             buf.resize(i * o, 0.0);
-            transpose_into(&flat[off..off + o * i], o, i, &mut buf);
+            transpose_into(w, o, i, &mut buf);
             l.wt.copy_from(&buf);
             off += o * i;
-            l.b.copy_from(&flat[off..off + o]);
+            l.b.copy_from_slice(&flat[off..off + o]);
             off += o;
         }
         Ok(())
@@ -362,9 +358,14 @@ impl Mlp {
     /// If `x.len() != batch * in_dim` (see [`Mlp::check_input`]).
     pub fn forward(&self, x: &[f32], batch: usize) -> Vec<f32> {
         expect_ok(self.check_input(x, batch), "forward");
-        let dev = self.device_for(batch);
-        let out = self.run(upload(dev, x, (batch, self.in_dim())));
-        to_vec(&out)
+        let (ind, outd) = (self.in_dim(), self.out_dim());
+        let parts = over_chunks(batch, |r0, m| {
+            let mut hs = self.activations(&x[r0 * ind..(r0 + m) * ind], m);
+            hs.pop().expect("an Mlp has at least one layer")
+        });
+        let mut out = Vec::with_capacity(batch * outd);
+        parts.into_iter().for_each(|p| out.extend_from_slice(&p));
+        out
     }
 
     /// Reverse mode: given dL/d(out) (`batch × out_dim`), returns the output, dL/dθ
@@ -376,34 +377,68 @@ impl Mlp {
     pub fn vjp(&self, x: &[f32], batch: usize, grad_out: &[f32]) -> Vjp {
         expect_ok(self.check_input(x, batch), "vjp");
         expect_ok(self.check_output(grad_out, batch), "vjp");
-        let dev = self.device_for(batch);
-        let x = upload(dev, x, (batch, self.in_dim()));
-        // Tracing x records every op; dfdx computes gradients for all operands of
-        // recorded ops, so the (untraced) weights get theirs too.
-        let out = self.run(x.clone().leaky_traced());
-        let out_vec = to_vec(&out);
-        let seed = upload(dev, grad_out, (batch, self.out_dim()));
-        // L = sum(out ⊙ grad_out), so dL/d(out) = grad_out.
-        let loss: Tensor<Rank0, f32, Cpu, OwnedTape<f32, Cpu>> = (out * seed).sum();
-        let grads = loss.backward();
+        let (ind, outd) = (self.in_dim(), self.out_dim());
+        let parts = over_chunks(batch, |r0, m| {
+            let g = &grad_out[r0 * outd..(r0 + m) * outd];
+            self.vjp_chunk(&x[r0 * ind..(r0 + m) * ind], m, |_| g.to_vec(), true)
+        });
+        let mut v = Vjp {
+            out: Vec::with_capacity(batch * outd),
+            grad_params: vec![0.0; self.num_params()],
+            grad_input: Vec::with_capacity(batch * ind),
+        };
+        // Chunk by chunk in row order, so the sum does not depend on the thread count.
+        for p in parts {
+            v.out.extend_from_slice(&p.out);
+            v.grad_input.extend_from_slice(&p.grad_input);
+            v.grad_params
+                .iter_mut()
+                .zip(&p.grad_params)
+                .for_each(|(a, g)| *a += g);
+        }
+        v
+    }
 
-        let mut grad_params = vec![0.0; self.num_params()];
-        let mut off = 0;
-        let mut buf = Vec::new();
-        for l in &self.layers {
-            let (i, o) = *l.wt.shape();
-            buf.resize(i * o, 0.0);
-            grads.get(&l.wt).copy_into(&mut buf);
-            transpose_into(&buf, i, o, &mut grad_params[off..off + o * i]);
-            off += o * i;
-            grads.get(&l.b).copy_into(&mut grad_params[off..off + o]);
-            off += o;
-        }
-        Vjp {
-            out: out_vec,
-            grad_params,
-            grad_input: to_vec(&grads.get(&x)),
-        }
+    /// `dL/dθ` alone: [`Mlp::vjp`]'s `grad_params`, without the product that gives `dL/dx`
+    /// (a third of the first layer's backward pass) and without copying the output out.
+    ///
+    /// # Panics
+    /// As [`Mlp::vjp`].
+    pub fn param_grad(&self, x: &[f32], batch: usize, grad_out: &[f32]) -> Vec<f32> {
+        expect_ok(self.check_input(x, batch), "param_grad");
+        expect_ok(self.check_output(grad_out, batch), "param_grad");
+        let (ind, outd) = (self.in_dim(), self.out_dim());
+        let parts = over_chunks(batch, |r0, m| {
+            let g = &grad_out[r0 * outd..(r0 + m) * outd];
+            self.vjp_chunk(&x[r0 * ind..(r0 + m) * ind], m, |_| g.to_vec(), false)
+                .grad_params
+        });
+        sum_in_order(self.num_params(), parts)
+    }
+
+    /// `dL/dθ` of a loss whose gradient at a row depends on that row's output only, from
+    /// one forward pass (where [`Mlp::forward`] then [`Mlp::param_grad`] take two):
+    /// `grad_of(first_row, out)` gets the output rows of one chunk and returns `dL/d(out)`
+    /// for them (`rows × out_dim`).
+    ///
+    /// # Panics
+    /// If `x` does not match `batch`, or `grad_of` returns the wrong length.
+    pub fn param_grad_with<G>(&self, x: &[f32], batch: usize, grad_of: G) -> Vec<f32>
+    where
+        G: Fn(usize, &[f32]) -> Vec<f32> + Sync,
+    {
+        expect_ok(self.check_input(x, batch), "param_grad_with");
+        let (ind, outd) = (self.in_dim(), self.out_dim());
+        let parts = over_chunks(batch, |r0, m| {
+            let grad = |out: &[f32]| {
+                let g = grad_of(r0, out);
+                assert_eq!(g.len(), m * outd, "Mlp::param_grad_with: gradient length");
+                g
+            };
+            self.vjp_chunk(&x[r0 * ind..(r0 + m) * ind], m, grad, false)
+                .grad_params
+        });
+        sum_in_order(self.num_params(), parts)
     }
 
     /// Forward mode: returns (out, J·t) where J = d out / d θ and `tangent` is a
@@ -414,117 +449,236 @@ impl Mlp {
     pub fn jvp(&self, x: &[f32], batch: usize, tangent: &[f32]) -> (Vec<f32>, Vec<f32>) {
         expect_ok(self.check_input(x, batch), "jvp");
         expect_ok(self.check_params(tangent), "jvp");
-        let dev = self.device_for(batch);
-        let last = self.layers.len() - 1;
-        let mut h = upload(dev, x, (batch, self.in_dim()));
-        // Tangent of the current activations; `None` is the zero tangent of x.
-        let mut dh: Option<Mat> = None;
+        // The tangent's weights as `dWᵀ` (`[in, out]`, contiguous) and biases, once per call.
+        let mut dw = Vec::with_capacity(self.layers.len());
         let mut off = 0;
-        for (k, l) in self.layers.iter().enumerate() {
+        for l in &self.layers {
             let (i, o) = *l.wt.shape();
-            // dW is [out, in] in the flat layout; use it through a transposed view.
-            let dwt = upload(dev, &tangent[off..off + o * i], (o, i))
-                .permute::<(usize, usize), Axes2<1, 0>>();
+            let mut t = vec![0.0; i * o];
+            transpose_into(&tangent[off..off + o * i], o, i, &mut t);
             off += o * i;
-            let db = upload(dev, &tangent[off..off + o], (o,));
+            let dwt = self.dev.tensor_from_vec(t, (i, o));
+            dw.push((dwt, &tangent[off..off + o]));
             off += o;
-
-            // z = h W^T + b;  dz = h dW^T + dh W^T + db
-            let z = affine(h.clone(), l.wt.clone(), &l.b);
-            let mut dz = affine(h, dwt, &db);
-            if let Some(dh) = dh {
-                dz = dz + dh.matmul(l.wt.clone());
-            }
-            if k == last {
-                h = z;
-                dh = Some(dz);
-                continue;
-            }
-            match self.hidden {
-                Activation::Tanh => {
-                    // tanh(z) = 2 s - 1 with s = σ(2z), so tanh'(z) = 4 s (1 - s):
-                    // the very expression the tape uses in `vjp` (rather than the
-                    // equal 1 - tanh², which rounds differently), so that jvp and
-                    // vjp stay adjoint to f32 precision.
-                    let s = (z * 2.0).sigmoid();
-                    let d = s.clone() * (s.clone().negate() + 1.0) * 4.0;
-                    dh = Some(dz * d);
-                    h = s * 2.0 - 1.0;
-                }
-                Activation::Relu => {
-                    // relu'(z) = [z > 0] = clamp(z * f32::MAX, 0, 1): exact for
-                    // every normal z (z * MAX >= 4 or overflows to inf), only
-                    // subnormal z > 0 would get a fractional slope. dfdx's
-                    // `gt` + `choose` do the same at ~4x the cost (strided
-                    // iterators over four tensors).
-                    let step = (z.clone() * f32::MAX).clamp(0.0, 1.0);
-                    dh = Some(dz * step);
-                    h = z.relu();
-                }
-            }
         }
-        let dh = dh.expect("an Mlp has at least one layer");
-        (to_vec(&h), to_vec(&dh))
+        let ind = self.in_dim();
+        let parts = over_chunks(batch, |r0, m| {
+            self.jvp_chunk(&x[r0 * ind..(r0 + m) * ind], m, &dw)
+        });
+        let (mut out, mut jt) = (Vec::new(), Vec::new());
+        for (o, j) in parts {
+            out.extend_from_slice(&o);
+            jt.extend_from_slice(&j);
+        }
+        (out, jt)
     }
 
-    /// Frees the buffers that large calls keep for reuse (about one working set
-    /// of the last large batch size). Never needed for correctness.
-    pub fn release_buffers(&self) {
-        self.work.empty_cache();
+    /// Kept for callers of the earlier caching design; there are no buffers to free now
+    /// (every call works in chunk-sized `malloc` buffers).
+    pub fn release_buffers(&self) {}
+
+    /// `a` (`m × k`, row-major) times the `k × n` matrix `t`.
+    fn matmul(&self, a: &[f32], m: usize, t: &Mat) -> Vec<f32> {
+        let k = t.shape().0;
+        let a = self.dev.tensor_from_vec(a.to_vec(), (m, k));
+        to_vec(&a.matmul(t.clone()))
     }
 
-    /// The device a call with this batch size runs on (see the fields' docs).
-    fn device_for(&self, batch: usize) -> &Cpu {
-        let widest = self.sizes.iter().copied().max().unwrap_or(0);
-        if batch.saturating_mul(widest) < CACHE_MIN_ELEMS {
-            return &self.dev;
-        }
-        if self.work_batch.swap(batch, Ordering::Relaxed) != batch {
-            self.work.empty_cache();
-        }
-        &self.work
-    }
-
-    /// The forward pass, generic over the tape so `forward` and `vjp` share it.
-    fn run<T: Tape<f32, Cpu>>(&self, x: Mat<T>) -> Mat<T> {
+    /// The forward pass of one chunk: `[x, h1, …, out]`, each `m × width`.
+    fn activations(&self, x: &[f32], m: usize) -> Vec<Vec<f32>> {
         let last = self.layers.len() - 1;
-        let mut h = x;
+        let mut hs = Vec::with_capacity(self.layers.len() + 1);
+        hs.push(x.to_vec());
         for (k, l) in self.layers.iter().enumerate() {
-            let z = affine(h, l.wt.clone(), &l.b);
-            h = if k == last {
-                z
-            } else {
-                match self.hidden {
-                    Activation::Tanh => tanh(z),
-                    Activation::Relu => z.relu(),
-                }
-            };
+            let mut z = self.matmul(&hs[k], m, &l.wt);
+            let act = (k < last).then_some(self.hidden);
+            bias_act(&mut z, &l.b, act);
+            hs.push(z);
         }
-        h
+        hs
+    }
+
+    /// Reverse mode on one chunk (see [`Mlp::vjp`]), `grad_out` giving dL/d(out) from the
+    /// output; `dL/dx` only if `full` (otherwise left empty).
+    fn vjp_chunk(
+        &self,
+        x: &[f32],
+        m: usize,
+        grad_out: impl FnOnce(&[f32]) -> Vec<f32>,
+        full: bool,
+    ) -> Vjp {
+        let mut hs = self.activations(x, m);
+        let out = hs.pop().expect("an Mlp has at least one layer");
+        let mut grad_params = vec![0.0; self.num_params()];
+        let mut end = grad_params.len();
+        // `g` is dL/dz of layer k (`m × out_k`).
+        let mut g = grad_out(&out);
+        let mut grad_input = Vec::new();
+        for (k, l) in self.layers.iter().enumerate().rev() {
+            let (o, i) = *l.w.shape();
+            // db = column sums of g; dW = gᵀ · h_k, `[out, in]` = the flat layout.
+            let db = &mut grad_params[end - o..end];
+            for row in g.chunks_exact(o) {
+                db.iter_mut().zip(row).for_each(|(d, v)| *d += v);
+            }
+            end -= o;
+            let gt = self.dev.tensor_from_vec(std::mem::take(&mut g), (m, o));
+            // h_k is needed again below for the activation's derivative, except the input's.
+            let hk = if k == 0 {
+                std::mem::take(&mut hs[0])
+            } else {
+                hs[k].clone()
+            };
+            let h = self.dev.tensor_from_vec(hk, (m, i));
+            let gtt = gt.clone().permute::<(usize, usize), Axes2<1, 0>>();
+            gtt.matmul(h).copy_into(&mut grad_params[end - o * i..end]);
+            end -= o * i;
+            if k == 0 {
+                if full {
+                    grad_input = to_vec(&gt.matmul(l.w.clone()));
+                }
+                break;
+            }
+            // dL/dh_k = g · W, then through the activation that made h_k.
+            let mut dh = to_vec(&gt.matmul(l.w.clone()));
+            act_grad(&mut dh, &hs[k], self.hidden);
+            g = dh;
+        }
+        Vjp {
+            out,
+            grad_params,
+            grad_input,
+        }
+    }
+
+    /// Forward mode on one chunk; `dw` holds each layer's `(dWᵀ, db)` (see [`Mlp::jvp`]).
+    fn jvp_chunk(&self, x: &[f32], m: usize, dw: &[(Mat, &[f32])]) -> (Vec<f32>, Vec<f32>) {
+        let last = self.layers.len() - 1;
+        let mut h = x.to_vec();
+        // Tangent of the current activations; `None` is the zero tangent of x.
+        let mut dh: Option<Vec<f32>> = None;
+        for (k, (l, (dwt, db))) in self.layers.iter().zip(dw).enumerate() {
+            let i = l.wt.shape().0;
+            // z = h Wᵀ + b;  dz = h dWᵀ + dh Wᵀ + db
+            let ht = self.dev.tensor_from_vec(h, (m, i));
+            let mut z = to_vec(&ht.clone().matmul(l.wt.clone()));
+            let mut dz = to_vec(&ht.matmul(dwt.clone()));
+            if let Some(dh) = &dh {
+                let a = self.matmul(dh, m, &l.wt);
+                dz.iter_mut().zip(&a).for_each(|(d, a)| *d += a);
+            }
+            bias_act(&mut dz, db, None);
+            let act = (k < last).then_some(self.hidden);
+            bias_act(&mut z, &l.b, act);
+            if let Some(act) = act {
+                act_grad(&mut dz, &z, act);
+            }
+            h = z;
+            dh = Some(dz);
+        }
+        (h, dh.expect("an Mlp has at least one layer"))
     }
 }
 
-/// A tensor of the given shape on `dev` holding a copy of `data`. Allocating
-/// through the device (rather than wrapping `data.to_vec()`) lets a caching
-/// device reuse the buffer; a wrapped `Vec` would be *added* to the cache when
-/// dropped, and the cache would grow by one buffer per call.
-fn upload<S: Shape>(dev: &Cpu, data: &[f32], shape: S) -> Tensor<S, f32, Cpu> {
-    let mut t = dev.zeros_like(&shape);
-    t.copy_from(data);
-    t
+/// Rows per chunk: every call splits its batch into chunks of this many rows, runs them on
+/// rayon's pool (in parallel when it has more than one thread) and joins the results in row
+/// order, so every result is the same whatever the thread count.
+pub const CHUNK_ROWS: usize = 64;
+
+/// The sum of equally long vectors, added in order (so it does not depend on the threads).
+fn sum_in_order(len: usize, parts: Vec<Vec<f32>>) -> Vec<f32> {
+    let mut sum = vec![0.0; len];
+    for p in parts {
+        sum.iter_mut().zip(&p).for_each(|(a, g)| *a += g);
+    }
+    sum
 }
 
-/// `h · wt + b` with `b` broadcast over the batch (a zero-copy view).
-fn affine<T: Tape<f32, Cpu>>(h: Mat<T>, wt: Mat, b: &Vector) -> Mat<T> {
-    let shape = (h.shape().0, wt.shape().1);
-    h.matmul(wt) + b.clone().broadcast_like::<_, Axis<0>>(&shape)
+/// `f(first_row, rows)` for each chunk of `batch`, in row order.
+fn over_chunks<R: Send>(batch: usize, f: impl Fn(usize, usize) -> R + Sync) -> Vec<R> {
+    let chunks: Vec<(usize, usize)> = (0..batch)
+        .step_by(CHUNK_ROWS)
+        .map(|r0| (r0, CHUNK_ROWS.min(batch - r0)))
+        .collect();
+    if chunks.len() > 1 && rayon::current_num_threads() > 1 {
+        chunks.into_par_iter().map(|(r0, m)| f(r0, m)).collect()
+    } else {
+        chunks.into_iter().map(|(r0, m)| f(r0, m)).collect()
+    }
 }
 
-/// `tanh(z) = 2 σ(2z) − 1`. dfdx's own `tanh` calls libm's `tanhf`, which costs
-/// about 16 ns per element here, against 3 ns for this form (exact to ~1e-7
-/// absolute; the tape differentiates the composite exactly).
-fn tanh<T: Tape<f32, Cpu>>(z: Mat<T>) -> Mat<T> {
-    (z * 2.0).sigmoid() * 2.0 - 1.0
+/// `z += b` on every row, then the activation if any (in place).
+///
+/// The tanh loop is most of the element-wise work; on x86-64 CPUs with AVX2 and FMA it runs
+/// in a copy compiled for them (8 lanes instead of SSE2's 4), chosen at run time.
+fn bias_act(z: &mut [f32], b: &[f32], act: Option<Activation>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has the features this copy is compiled for (checked just above).
+        unsafe { bias_act_avx2(z, b, act) };
+        return;
+    }
+    bias_act_generic(z, b, act);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn bias_act_avx2(z: &mut [f32], b: &[f32], act: Option<Activation>) {
+    bias_act_generic(z, b, act);
+}
+
+#[inline(always)]
+fn bias_act_generic(z: &mut [f32], b: &[f32], act: Option<Activation>) {
+    match act {
+        None => z
+            .chunks_exact_mut(b.len())
+            .for_each(|row| row.iter_mut().zip(b).for_each(|(v, b)| *v += b)),
+        Some(Activation::Tanh) => z
+            .chunks_exact_mut(b.len())
+            .for_each(|row| row.iter_mut().zip(b).for_each(|(v, b)| *v = tanh(*v + b))),
+        Some(Activation::Relu) => z.chunks_exact_mut(b.len()).for_each(|row| {
+            row.iter_mut()
+                .zip(b)
+                .for_each(|(v, b)| *v = (*v + b).max(0.0))
+        }),
+    }
+}
+
+/// `g ⊙= act'(z)` with the derivative written in terms of the activation's output `h`:
+/// tanh' = 1 − h², relu' = [h > 0] (0 at the kink). `vjp` and `jvp` both use this, so they
+/// stay exact adjoints.
+fn act_grad(g: &mut [f32], h: &[f32], act: Activation) {
+    match act {
+        Activation::Tanh => g.iter_mut().zip(h).for_each(|(g, h)| *g *= 1.0 - h * h),
+        Activation::Relu => g
+            .iter_mut()
+            .zip(h)
+            .for_each(|(g, &h)| *g *= if h > 0.0 { 1.0 } else { 0.0 }),
+    }
+}
+
+/// `tanh(x)` as a rational function (the [-7.9, 7.9] minimax fit Eigen uses for `float`),
+/// within 4e-7 of `tanh`, branch-free so the loops above vectorise; libm's `tanhf`
+/// costs about 16 ns an element here.
+#[inline(always)]
+fn tanh(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_7e-3;
+    const B4: f32 = 1.185_347_1e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let p = x * (A1 + x2 * (A3 + x2 * (A5 + x2 * (A7 + x2 * (A9 + x2 * (A11 + x2 * A13))))));
+    let q = B0 + x2 * (B2 + x2 * (B4 + x2 * B6));
+    (p / q).clamp(-1.0, 1.0)
 }
 
 /// Copies a contiguous matrix out (memcpy, unlike dfdx's element-wise `as_vec`).
@@ -902,7 +1056,7 @@ mod tests {
             let net = random_net(&case, &mut rng);
             let t = randn(net.num_params(), 1.0, &mut rng);
             for b in [600, 601, 600] {
-                assert!(b * 64 >= CACHE_MIN_ELEMS);
+                assert!(b > 2 * CHUNK_ROWS);
                 let x = randn(b * 4, 1.0, &mut rng);
                 let u = randn(b * 2, 1.0, &mut rng);
                 let big = net.vjp(&x, b, &u);
@@ -1151,6 +1305,71 @@ mod tests {
         for i in 0..4 {
             assert!((p[i] - c[i]).abs() < 1e-2, "{p:?}");
         }
+    }
+
+    /// `param_grad` and `param_grad_with` give `vjp`'s parameter gradient, bit for bit.
+    #[test]
+    fn param_grad_matches_vjp() {
+        let mut rng = StdRng::seed_from_u64(12);
+        for case in cases() {
+            let net = random_net(&case, &mut rng);
+            let b = case.batch + 2 * CHUNK_ROWS;
+            let x = randn(b * net.in_dim(), 1.0, &mut rng);
+            let target = randn(b * net.out_dim(), 1.0, &mut rng);
+            // grad_out of 0.5 ‖out − target‖² is out − target.
+            let out = net.forward(&x, b);
+            let g: Vec<f32> = out.iter().zip(&target).map(|(o, t)| o - t).collect();
+            let full = net.vjp(&x, b, &g).grad_params;
+            assert_eq!(net.param_grad(&x, b, &g), full);
+            let od = net.out_dim();
+            let with = net.param_grad_with(&x, b, |r0, out| {
+                out.iter()
+                    .zip(&target[r0 * od..])
+                    .map(|(o, t)| o - t)
+                    .collect()
+            });
+            assert_eq!(with, full, "{:?}", case.sizes);
+        }
+    }
+
+    /// The rational `tanh` against f64's: within 4e-7 (a few ULP of 1) everywhere, odd,
+    /// exact limits.
+    #[test]
+    fn fast_tanh_is_accurate() {
+        let mut worst = 0.0f64;
+        for k in -200_000..=200_000 {
+            let x = k as f32 * 1e-4;
+            let y = tanh(x);
+            worst = worst.max((f64::from(y) - f64::from(x).tanh()).abs());
+            assert_eq!(tanh(-x), -y);
+        }
+        assert!(worst < 4e-7, "max |error| {worst:e}");
+        assert_eq!((tanh(50.0), tanh(-1e30), tanh(0.0)), (1.0, -1.0, 0.0));
+        assert!(tanh(f32::NAN).is_nan());
+    }
+
+    /// Chunks run on however many threads rayon has; the results must be bit-identical.
+    #[test]
+    fn results_do_not_depend_on_the_thread_count() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let case = Case {
+            sizes: vec![5, 64, 32, 3],
+            act: Activation::Tanh,
+            batch: 0,
+        };
+        let net = random_net(&case, &mut rng);
+        let b = 5 * CHUNK_ROWS + 7;
+        let x = randn(b * 5, 1.0, &mut rng);
+        let u = randn(b * 3, 1.0, &mut rng);
+        let t = randn(net.num_params(), 1.0, &mut rng);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| (net.forward(&x, b), net.vjp(&x, b, &u), net.jvp(&x, b, &t)))
+        };
+        assert_eq!(run(1), run(3));
     }
 
     #[test]

@@ -271,7 +271,7 @@ impl Policy {
                 }
             }
         }
-        let mut grad = self.net.vjp(obs, batch, &g_out).grad_params;
+        let mut grad = self.net.param_grad(obs, batch, &g_out);
         grad.extend_from_slice(&g_logstd);
         (loss / batch as f64, grad)
     }
@@ -343,7 +343,7 @@ impl Policy {
                 tail = v[n_net..].iter().map(|x| 2.0 * x).collect();
             }
         }
-        let mut fv = self.net.vjp(obs, batch, &u).grad_params;
+        let mut fv = self.net.param_grad(obs, batch, &u);
         fv.extend_from_slice(&tail);
         fv
     }

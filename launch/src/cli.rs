@@ -327,6 +327,10 @@ pub struct BenchArgs {
     /// Run only the benchmarks whose name contains this text (e.g. `env/Adroit`).
     #[arg(long)]
     pub only: Option<String>,
+    /// Threads of the network computations (rayon's pool), as `[run] learner_threads` gives
+    /// the learner; the env and rollout benchmarks are single-threaded either way.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 /// Arguments of the internal bench publisher.

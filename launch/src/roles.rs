@@ -50,8 +50,9 @@ fn pin() {
 
 /// `dail learner --run DIR` (internal).
 pub fn learner(a: RoleArgs) -> Result<()> {
-    pin();
     let (cfg, run_id) = load_run(&a.run)?;
+    // Before any network computation: the first one would size rayon's pool by itself.
+    dail_common::nn::pin_threads(cfg.run.learner_threads());
     let mut learner = Learner::<Ipc>::new(cfg, &a.run, &run_id)?;
     if a.resume {
         learner.resume_from_newest()?;

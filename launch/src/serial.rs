@@ -67,7 +67,8 @@ pub fn run(
     resume: bool,
     progress: &mut Progress,
 ) -> Result<Summary> {
-    dail_common::nn::pin_threads(1);
+    // Actors and learner take turns on this thread; the learner's chunks may use more.
+    dail_common::nn::pin_threads(cfg.run.learner_threads());
     let mut learner = Learner::<InProcess>::new(cfg.clone(), dir, run_id)?;
     let mut actors = (0..cfg.actors)
         .map(|i| ActorWorker::<InProcess>::new(&cfg, run_id, i))

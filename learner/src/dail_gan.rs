@@ -995,7 +995,7 @@ impl DailGan {
                 })
                 .collect();
         let rows = fw.z.len();
-        let grad = self.d.vjp(&fw.feats, rows, &dz).grad_params;
+        let grad = self.d.param_grad(&fw.feats, rows, &dz);
         let stats = StepStats {
             loss_d: Some(loss),
             logits: Some(self.logit_stats(mb, &fw.z)),

@@ -452,8 +452,8 @@ impl Nets {
             .iter()
             .map(|&l| sigmoid(f64::from(l)) as f32 / bf)
             .collect();
-        let mut g = self.d.net.vjp(real, b, &gr).grad_params;
-        add_into(&mut g, &self.d.net.vjp(fake, b, &gf).grad_params);
+        let mut g = self.d.net.param_grad(real, b, &gr);
+        add_into(&mut g, &self.d.net.param_grad(fake, b, &gf));
         self.d.step(&g);
         let mean = |v: &[f32], f: &dyn Fn(f64) -> f64| {
             v.iter().map(|&l| f(f64::from(l))).sum::<f64>() / b as f64
@@ -553,7 +553,7 @@ impl Nets {
         };
         let mut g_h = g_h1;
         add_into(&mut g_h, &self.pi.net.vjp(&c.h, b, &g_o).grad_input);
-        let mut g_phi = self.phi.net.vjp(z, b, &g_h).grad_params;
+        let mut g_phi = self.phi.net.param_grad(z, b, &g_h);
         add_into(&mut g_phi, &v_phi2.grad_params);
         (g_phi, v_psi.grad_params, adv, rec)
     }

@@ -11,13 +11,18 @@
 //! 6. Full step β·x with β = sqrt(2·max_kl / xᵀFx); backtracking line search that accepts the
 //!    first step with KL(old‖new) ≤ max_kl and L(new) > L(old); otherwise θ stays.
 //! 7. Value regression with Adam on the GAE returns.
+//!
+//! Steps 4–6 and step 7 need only the advantages and returns of steps 2–3, so they run side by
+//! side on rayon's pool (`rayon::join`), each with its own random stream forked from the
+//! update's; on one thread they run one after the other with the same result.
 
 use dail_common::config::{Config, TrpoConfig};
 use dail_common::nn::{dot, Adam, Mlp};
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
+use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::rollout::Batch;
@@ -187,101 +192,140 @@ impl Trpo {
                 .for_each(|a| *a = ((f64::from(*a) - m) / (s + 1e-8)) as f32);
         }
 
-        // 4. Surrogate gradient at θ_old; the learner recomputes log π_old itself (the actor's
-        //    values only check that the batch really is on-policy).
-        let old_out = self.policy.dist_params(&obs, n);
-        let old_log_std = self.policy.log_std.clone();
-        let old_logp = self.policy.log_prob_from(&old_out, &batch.actions, n);
-        stats.logp_mismatch = old_logp
-            .iter()
-            .zip(&batch.actor_logp)
-            .map(|(a, b)| f64::from((a - b).abs()))
-            .fold(0.0, f64::max);
-        stats.entropy = f64::from(self.policy.entropy(&obs, n));
-        let (l_old, g) = self
-            .policy
-            .surrogate(&obs, &batch.actions, &adv, &old_logp, n);
-        stats.surrogate_old = l_old;
-
-        // 5. Conjugate gradient with exact Fisher-vector products on a subsample.
-        let m = ((n as f64 * cfg.fvp_subsample).ceil() as usize).clamp(1, n);
-        let fvp_obs = if m < n {
-            let mut idx: Vec<usize> = (0..n).collect();
-            idx.shuffle(rng);
-            let mut o = Vec::with_capacity(m * od);
-            for &i in &idx[..m] {
-                o.extend_from_slice(&obs[i * od..(i + 1) * od]);
-            }
-            o
-        } else {
-            obs.clone()
-        };
-        let damping = cfg.cg_damping as f32;
-        let policy = &self.policy;
-        let (x, resid) = conjugate_gradient(
-            |v| damped_fvp(policy, &fvp_obs, m, v, damping),
-            &g,
-            cfg.cg_iters,
+        // Steps 4–6 move the policy, step 7 the value net; given the advantages and returns
+        // neither needs the other, so they run side by side (the actors are waiting for the
+        // new weights anyway, and the cores are otherwise idle). Each draws from its own stream.
+        let mut fork = || StdRng::from_rng(&mut *rng).expect("StdRng seeds from any Rng");
+        let (mut policy_rng, mut vf_rng) = (fork(), fork());
+        let Self {
+            policy,
+            value,
+            value_opt,
+            ..
+        } = self;
+        let ((), ()) = rayon::join(
+            || policy_step(policy, &cfg, batch, &obs, &adv, &mut stats, &mut policy_rng),
+            || fit_value(value, value_opt, &cfg, &obs, od, &returns, &mut vf_rng),
         );
-        stats.cg_residual = resid;
-
-        // 6. Scale to the trust region and line-search.
-        let fx = damped_fvp(&self.policy, &fvp_obs, m, &x, damping);
-        let shs = 0.5 * f64::from(dot(&x, &fx));
-        let theta_old = self.policy.params();
-        if shs.is_finite() && shs > 0.0 {
-            let beta = (cfg.max_kl / shs).sqrt();
-            let mut frac = 1.0f64;
-            let mut candidate = self.policy.clone();
-            for trial in 1..=cfg.line_search_steps {
-                stats.line_search_trials = trial;
-                let theta: Vec<f32> = theta_old
-                    .iter()
-                    .zip(&x)
-                    .map(|(t, d)| t + (frac * beta) as f32 * d)
-                    .collect();
-                candidate.set_params(&theta).expect("same shape");
-                let kl = candidate.kl_from(&old_out, &old_log_std, &obs, n);
-                let l_new = surrogate_value(&candidate, &obs, &batch.actions, &adv, &old_logp, n);
-                if kl.is_finite() && kl <= cfg.max_kl && l_new > l_old {
-                    self.policy = candidate;
-                    stats.kl = kl;
-                    stats.surrogate_new = l_new;
-                    stats.step_fraction = frac;
-                    break;
-                }
-                frac *= cfg.line_search_shrink;
-            }
-        }
-        if stats.step_fraction == 0.0 {
-            stats.surrogate_new = l_old;
-        }
-
-        // 7. Value regression.
-        let mut idx: Vec<usize> = (0..n).collect();
-        let mb = cfg.vf_minibatch.min(n);
-        let mut xb = Vec::with_capacity(mb * od);
-        let mut params = self.value.params();
-        for _ in 0..cfg.vf_epochs {
-            idx.shuffle(rng);
-            for chunk in idx.chunks(mb) {
-                xb.clear();
-                for &i in chunk {
-                    xb.extend_from_slice(&obs[i * od..(i + 1) * od]);
-                }
-                let b = chunk.len();
-                let pred = self.value.forward(&xb, b);
-                let g_out: Vec<f32> = chunk
-                    .iter()
-                    .zip(&pred)
-                    .map(|(&i, &p)| 2.0 * (p - returns[i]) / b as f32)
-                    .collect();
-                let grads = self.value.vjp(&xb, b, &g_out).grad_params;
-                self.value_opt.step(&mut params, &grads);
-                self.value.set_params(&params).expect("same shape");
-            }
-        }
         stats
+    }
+}
+
+/// Steps 4–6: surrogate gradient, conjugate gradient, trust-region step and line search.
+fn policy_step(
+    policy: &mut Policy,
+    cfg: &TrpoConfig,
+    batch: &Batch,
+    obs: &[f32],
+    adv: &[f32],
+    stats: &mut TrpoStats,
+    rng: &mut impl Rng,
+) {
+    let n = batch.len();
+    let od = batch.obs_dim;
+    // 4. Surrogate gradient at θ_old; the learner recomputes log π_old itself (the actor's
+    //    values only check that the batch really is on-policy).
+    let old_out = policy.dist_params(obs, n);
+    let old_log_std = policy.log_std.clone();
+    let old_logp = policy.log_prob_from(&old_out, &batch.actions, n);
+    stats.logp_mismatch = old_logp
+        .iter()
+        .zip(&batch.actor_logp)
+        .map(|(a, b)| f64::from((a - b).abs()))
+        .fold(0.0, f64::max);
+    stats.entropy = f64::from(policy.entropy(obs, n));
+    let (l_old, g) = policy.surrogate(obs, &batch.actions, adv, &old_logp, n);
+    stats.surrogate_old = l_old;
+
+    // 5. Conjugate gradient with exact Fisher-vector products on a subsample.
+    let m = ((n as f64 * cfg.fvp_subsample).ceil() as usize).clamp(1, n);
+    let fvp_obs = if m < n {
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.shuffle(rng);
+        let mut o = Vec::with_capacity(m * od);
+        for &i in &idx[..m] {
+            o.extend_from_slice(&obs[i * od..(i + 1) * od]);
+        }
+        o
+    } else {
+        obs.to_vec()
+    };
+    let damping = cfg.cg_damping as f32;
+    let pol = &*policy;
+    let (x, resid) = conjugate_gradient(
+        |v| damped_fvp(pol, &fvp_obs, m, v, damping),
+        &g,
+        cfg.cg_iters,
+    );
+    stats.cg_residual = resid;
+
+    // 6. Scale to the trust region and line-search.
+    let fx = damped_fvp(policy, &fvp_obs, m, &x, damping);
+    let shs = 0.5 * f64::from(dot(&x, &fx));
+    let theta_old = policy.params();
+    if shs.is_finite() && shs > 0.0 {
+        let beta = (cfg.max_kl / shs).sqrt();
+        let mut frac = 1.0f64;
+        let mut candidate = policy.clone();
+        for trial in 1..=cfg.line_search_steps {
+            stats.line_search_trials = trial;
+            let theta: Vec<f32> = theta_old
+                .iter()
+                .zip(&x)
+                .map(|(t, d)| t + (frac * beta) as f32 * d)
+                .collect();
+            candidate.set_params(&theta).expect("same shape");
+            let kl = candidate.kl_from(&old_out, &old_log_std, obs, n);
+            let l_new = surrogate_value(&candidate, obs, &batch.actions, adv, &old_logp, n);
+            if kl.is_finite() && kl <= cfg.max_kl && l_new > l_old {
+                *policy = candidate;
+                stats.kl = kl;
+                stats.surrogate_new = l_new;
+                stats.step_fraction = frac;
+                break;
+            }
+            frac *= cfg.line_search_shrink;
+        }
+    }
+    if stats.step_fraction == 0.0 {
+        stats.surrogate_new = l_old;
+    }
+}
+
+/// Step 7: value regression with Adam on the GAE returns, `vf_epochs` passes of shuffled
+/// minibatches.
+fn fit_value(
+    value: &mut Mlp,
+    value_opt: &mut Adam,
+    cfg: &TrpoConfig,
+    obs: &[f32],
+    od: usize,
+    returns: &[f32],
+    rng: &mut impl Rng,
+) {
+    let n = returns.len();
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mb = cfg.vf_minibatch.min(n);
+    let mut xb = Vec::with_capacity(mb * od);
+    let mut params = value.params();
+    for _ in 0..cfg.vf_epochs {
+        idx.shuffle(rng);
+        for chunk in idx.chunks(mb) {
+            xb.clear();
+            for &i in chunk {
+                xb.extend_from_slice(&obs[i * od..(i + 1) * od]);
+            }
+            let b = chunk.len();
+            // d/dV of mean (V − R)² at each row, from the one forward pass.
+            let grads = value.param_grad_with(&xb, b, |r0, pred| {
+                pred.iter()
+                    .zip(&chunk[r0..])
+                    .map(|(&p, &i)| 2.0 * (p - returns[i]) / b as f32)
+                    .collect()
+            });
+            value_opt.step(&mut params, &grads);
+            value.set_params(&params).expect("same shape");
+        }
     }
 }
 

@@ -24,6 +24,9 @@ fn pids_with(needle: &str) -> Vec<i32> {
     out
 }
 
+/// Env steps of each run (160 updates of 1,024).
+const STEPS: u64 = 163_840;
+
 struct Outcome {
     learner_kills: usize,
     actor_kills: usize,
@@ -34,8 +37,10 @@ struct Outcome {
 fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usize) -> Outcome {
     let dir = scratch(name);
     let run = dir.join("run");
+    // Long enough for all the kills (one every 0.25–0.9 s) with room to spare: a 1,024-step
+    // CartPole update takes a few tens of milliseconds, so the run's length is mostly restarts.
     let cfg = write_config(&dir, &format!(
-            "task = \"cartpole\"\nactors = 2\nseed = {seed}\n[run]\ntotal_env_steps = 40960\ntarget_return = 1000.0\neval_every_steps = 0\ncheckpoint_every_updates = 2\nkeep_checkpoints = 3\n[supervision]\nlearner_restarts = 50\nactor_restarts = 50\nbackoff_ms = 50\n"
+            "task = \"cartpole\"\nactors = 2\nseed = {seed}\n[run]\ntotal_env_steps = {STEPS}\nlearner_threads = 1\ntarget_return = 1000.0\neval_every_steps = 0\ncheckpoint_every_updates = 2\nkeep_checkpoints = 3\n[supervision]\nlearner_restarts = 50\nactor_restarts = 50\nbackoff_ms = 50\n"
         ));
     let mut child = spawn_dail(&[
         "train",
@@ -130,7 +135,7 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
         mean >= 475.0,
         "CartPole TRPO ended at {mean} after the kills: {s}"
     );
-    assert_eq!(s["env_steps_trained"], 40960, "{s}");
+    assert_eq!(s["env_steps_trained"], STEPS, "{s}");
     eprintln!(
         "{name}: {lk} learner kills, {ak} actor kills, {verified} checkpoints verified, max lost {max_lost} updates, eval {mean:.1}"
     );
