@@ -967,6 +967,10 @@ mod tests {
     use rand::SeedableRng;
 
     fn setup() -> (Trpo, Batch) {
+        setup_rows(64)
+    }
+
+    fn setup_rows(rows: usize) -> (Trpo, Batch) {
         let cfg = Config::for_task("cartpole").unwrap();
         let spec = env_spec("CartPole-v1").unwrap();
         let mut rng = StdRng::seed_from_u64(0);
@@ -974,19 +978,51 @@ mod tests {
         let value = crate::trpo::value_net(&cfg, 4, &mut rng);
         let trpo = Trpo::new(policy, value, cfg.trpo.clone());
         let mut b = Batch::new(4, 1);
-        for i in 0..64 {
-            b.obs.extend_from_slice(&[0.01 * i as f32, 0.0, 0.02, 0.0]);
+        for i in 0..rows {
+            let x = 0.01 * i as f32;
+            b.obs
+                .extend_from_slice(&[x, x.sin(), 0.02, (3.0 * x).cos()]);
             b.next_obs
-                .extend_from_slice(&[0.01 * i as f32, 0.0, 0.02, 0.0]);
-            b.actions.push((i % 2) as f32);
+                .extend_from_slice(&[x, x.sin(), 0.02, (3.0 * x).cos()]);
+            b.actions.push(((i * 7 / 3) % 2) as f32);
             b.actor_logp.push(-std::f32::consts::LN_2);
             b.env_rewards.push(1.0);
-            b.episode_step.push(i);
+            b.episode_step.push(i as u32);
             b.terminated.push(false);
             b.truncated.push(false);
         }
-        b.segments.push(Segment { start: 0, len: 64 });
+        b.segments.push(Segment {
+            start: 0,
+            len: rows,
+        });
         (trpo, b)
+    }
+
+    /// The policy step and the value fit run side by side, and every network call splits its
+    /// batch over the pool's threads: one TRPO update must come out bit-identical on 1 and 3.
+    #[test]
+    fn a_trpo_update_does_not_depend_on_the_thread_count() {
+        let (trpo, b) = setup_rows(300);
+        let rewards: Vec<f32> = (0..300).map(|i| ((i * 13) % 7) as f32 - 3.0).collect();
+        let norm = ObsNormalizer::identity(4);
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut t = trpo.clone();
+            let mut rng = StdRng::seed_from_u64(5);
+            let stats = pool.install(|| t.update(&b, &rewards, &norm, &mut rng));
+            (
+                stats,
+                t.policy.params(),
+                t.value.params(),
+                rand::Rng::gen::<u64>(&mut rng),
+            )
+        };
+        let one = run(1);
+        assert!(one.0.kl > 0.0, "the step was taken: {:?}", one.0);
+        assert_eq!(one, run(3));
     }
 
     /// A NaN reward (as a diverged discriminator would give) rolls the whole update back.
