@@ -53,6 +53,17 @@ impl EvalResult {
         }
     }
 
+    /// Summarises episode outcomes in order; success flags are kept if every episode has one.
+    fn from_outcomes(outcomes: Vec<Outcome>) -> Self {
+        let returns = outcomes.iter().map(|o| o.0).collect();
+        let lengths = outcomes.iter().map(|o| o.1).collect();
+        let r = Self::from_episodes(returns, lengths);
+        match outcomes.iter().map(|o| o.2).collect::<Option<Vec<bool>>>() {
+            Some(s) if !s.is_empty() => r.with_successes(s),
+            _ => r,
+        }
+    }
+
     /// Adds every episode's success flag (one per episode).
     pub fn with_successes(mut self, successes: Vec<bool>) -> Self {
         debug_assert_eq!(successes.len(), self.episodes);
@@ -74,17 +85,60 @@ pub fn evaluate_with(
     seed: u64,
     mut choose: impl FnMut(&[f32], &mut [f32]),
 ) -> Result<EvalResult, ActorError> {
+    let outcomes = run_episodes(env_id, domain, 0..episodes, seed, &mut choose)?;
+    Ok(EvalResult::from_outcomes(outcomes))
+}
+
+/// [`evaluate_with`] with the episodes split into one contiguous group per thread of rayon's
+/// pool, each with its own env and its own chooser from `make_choose`. Episodes are
+/// independent (each resets from its own stream, and MuJoCo envs reset all their data), so the
+/// result is the same for any thread count.
+pub fn evaluate_parallel<C>(
+    env_id: &str,
+    domain: &AdroitDomain,
+    episodes: usize,
+    seed: u64,
+    make_choose: impl Fn() -> C + Sync,
+) -> Result<EvalResult, ActorError>
+where
+    C: FnMut(&[f32], &mut [f32]),
+{
+    use rayon::prelude::*;
+    let groups = rayon::current_num_threads().clamp(1, episodes.max(1));
+    let per = episodes.div_ceil(groups);
+    let parts = (0..groups)
+        .into_par_iter()
+        .map(|g| {
+            let range = (g * per).min(episodes)..((g + 1) * per).min(episodes);
+            run_episodes(env_id, domain, range, seed, &mut make_choose())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EvalResult::from_outcomes(
+        parts.into_iter().flatten().collect(),
+    ))
+}
+
+/// One episode's return, length and (for envs that report it) success.
+type Outcome = (f64, usize, Option<bool>);
+
+/// Episodes `range` of an evaluation (see [`evaluate_with`]) on one env.
+fn run_episodes(
+    env_id: &str,
+    domain: &AdroitDomain,
+    range: std::ops::Range<usize>,
+    seed: u64,
+    choose: &mut impl FnMut(&[f32], &mut [f32]),
+) -> Result<Vec<Outcome>, ActorError> {
     let mut env = make_env_with(env_id, domain)?;
     let spec = env.spec().clone();
     let mut obs = vec![0.0f32; spec.obs_dim];
     let mut action = vec![0.0f32; spec.action_space.dim()];
-    let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
-    let mut successes = Vec::with_capacity(episodes);
-    let mut reports_success = false;
-    for e in 0..episodes {
+    let mut out = Vec::with_capacity(range.len());
+    for e in range {
         let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
         env.reset(&mut rng, &mut obs);
         let (mut ret, mut len, mut ok_steps) = (0.0, 0, 0);
+        let mut reports_success = false;
         loop {
             choose(&obs, &mut action);
             let step = env.step(&action, &mut obs)?;
@@ -98,16 +152,13 @@ pub fn evaluate_with(
                 break;
             }
         }
-        returns.push(ret);
-        lengths.push(len);
-        successes.push(ok_steps > SUCCESS_STEPS);
+        out.push((
+            ret,
+            len,
+            reports_success.then_some(ok_steps > SUCCESS_STEPS),
+        ));
     }
-    let r = EvalResult::from_episodes(returns, lengths);
-    Ok(if reports_success {
-        r.with_successes(successes)
-    } else {
-        r
-    })
+    Ok(out)
 }
 
 /// Runs `episodes` episodes of `env_id` in `domain` with deterministic actions (argmax / mean).
@@ -119,12 +170,15 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalResult, ActorError> {
-    let mut nobs = vec![0.0f32; policy.obs_dim()];
-    let mut logp = [0.0f32];
-    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
-    evaluate_with(env_id, domain, episodes, seed, |obs, action| {
-        norm.apply(obs, &mut nobs);
-        policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+    evaluate_parallel(env_id, domain, episodes, seed, || {
+        let mut nobs = vec![0.0f32; policy.obs_dim()];
+        let mut logp = [0.0f32];
+        // Deterministic actions draw nothing; `act` only needs a generator to hand.
+        let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+        move |obs: &[f32], action: &mut [f32]| {
+            norm.apply(obs, &mut nobs);
+            policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+        }
     })
 }
 
@@ -226,6 +280,41 @@ mod tests {
         assert_eq!(r.success_rate, Some(0.0));
         let shifted = evaluate(&policy, &norm, spec.id, &crate::learner_domain(&cfg), 2, 1);
         assert!(shifted.unwrap().success_rate.is_some());
+    }
+
+    /// Episodes run in groups on rayon's threads; the result must not depend on how many, and
+    /// must equal the one-env sequential run (for classic control and for MuJoCo, whose reset
+    /// clears all solver state).
+    #[test]
+    fn parallel_evaluation_does_not_depend_on_the_thread_count() {
+        for task in ["acrobot", "door"] {
+            let cfg = dail_common::config::Config::for_task(task).unwrap();
+            let env_id = dail_common::config::task(task).unwrap().learner_env;
+            let spec = crate::env::env_spec(env_id).unwrap();
+            let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+            let policy = crate::policy_for(&cfg, &spec, &mut rng);
+            let norm = ObsNormalizer::identity(spec.obs_dim);
+            let domain = crate::learner_domain(&cfg);
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| evaluate(&policy, &norm, env_id, &domain, 5, 9).unwrap())
+            };
+            let one = run(1);
+            assert_eq!(one.episodes, 5);
+            assert_eq!(one, run(2), "{task}");
+            assert_eq!(one, run(4), "{task}");
+            let mut nobs = vec![0.0f32; spec.obs_dim];
+            let mut dummy = stream(9, u64::MAX, purpose::ACTION, 0);
+            let sequential = evaluate_with(env_id, &domain, 5, 9, |obs, action| {
+                norm.apply(obs, &mut nobs);
+                policy.act(&nobs, 1, true, &mut dummy, action, &mut [0.0]);
+            })
+            .unwrap();
+            assert_eq!(one, sequential, "{task}");
+        }
     }
 
     #[test]

@@ -129,7 +129,8 @@ pub const EVAL_MD: &str = "eval.md";
 /// `dail eval --run DIR --episodes N [--json]`: prints the result and writes it to
 /// `DIR/eval.json` (with every episode's return and length) and `DIR/eval.md`.
 pub fn eval(a: EvalArgs) -> Result<()> {
-    pin();
+    // Episodes are independent and run in parallel groups, one per core (same result).
+    dail_common::nn::pin_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }

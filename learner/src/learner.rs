@@ -12,7 +12,7 @@ pub const CHECKPOINT_DIR: &str = "checkpoints";
 use std::time::{Duration, Instant};
 
 use dail_actor::env::{env_spec, EnvSpec};
-use dail_actor::eval::{evaluate, evaluate_random, evaluate_with, EvalResult};
+use dail_actor::eval::{evaluate, evaluate_parallel, evaluate_random, EvalResult};
 use dail_actor::seeding::{mix, stream};
 use dail_actor::{learner_domain, policy_for, transport_spec};
 use dail_common::config::Config;
@@ -946,13 +946,9 @@ pub fn evaluate_gama_pa(
     let policy = model
         .policy()
         .map_err(|e| LearnerError::Algorithm(format!("gama-pa model: {e}")))?;
-    Ok(evaluate_with(
-        env_id,
-        domain,
-        episodes,
-        seed,
-        |obs, action| policy.act(obs, action),
-    )?)
+    Ok(evaluate_parallel(env_id, domain, episodes, seed, || {
+        |obs: &[f32], action: &mut [f32]| policy.act(obs, action)
+    })?)
 }
 
 /// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.
