@@ -8,7 +8,10 @@
 //! - `nn/policy_act/…`, `gan/train/…`, `trpo/update/…`: what the learner's parts cost
 //!   ([`crate::bench_learner`]);
 //! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
-//!   publisher processes that write rows straight into loaned samples.
+//!   publisher processes that write rows straight into loaned samples;
+//! - `transport/round_trip`: the learner publishes a weights sample (a CartPole policy's
+//!   size), an actor process answers with one fragment carrying that version; the time from
+//!   publishing to receiving the answer, through the same services and events a run uses.
 
 use std::time::{Duration, Instant};
 
@@ -18,7 +21,7 @@ use dail_actor::policy_for;
 use dail_common::config::Config;
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::transport::{ActorPorts, Ipc, LearnerPorts, TransportSpec};
-use dail_common::wire::{FragmentHeader, RowLayout};
+use dail_common::wire::{FragmentHeader, RowLayout, WeightsHeader, LAYOUT_VERSION};
 use rand::{Rng, SeedableRng};
 use serde_json::json;
 
@@ -67,7 +70,96 @@ pub fn bench(a: BenchArgs) -> Result<()> {
                    "transitions_per_s": rows, "fragments_per_s": frags, "lost_fragments": lost})
         );
     }
+    if wanted("transport/round_trip") {
+        let (rounds, median_us, p99_us) = round_trip(a.envs, a.fragment_steps, secs)?;
+        println!(
+            "{}",
+            json!({"bench": "transport/round_trip", "weights_len": ROUND_TRIP_WEIGHTS,
+                   "rows_per_fragment": a.envs * a.fragment_steps, "round_trips_per_s": rounds,
+                   "median_us": median_us, "p99_us": p99_us})
+        );
+    }
     Ok(())
+}
+
+/// Weights payload of the round trip: a CartPole policy (4-64-64-2: 4,610 parameters) and
+/// its observation normaliser (2 × 4).
+const ROUND_TRIP_WEIGHTS: usize = 4_610 + 2 * OBS;
+
+/// Weights → fragment round trips against an echoing actor process for `secs`; returns
+/// (round trips/s, median µs, 99th percentile µs).
+fn round_trip(k: usize, n: usize, secs: f64) -> Result<(f64, f64, f64)> {
+    let run_id = format!("bench-rt-{}", std::process::id());
+    let spec = bench_spec(&run_id, 2);
+    let ports = LearnerPorts::<Ipc>::new(&spec, ROUND_TRIP_WEIGHTS)?;
+    let exe = std::env::current_exe()?;
+    let mut child = std::process::Command::new(&exe)
+        .args([
+            "bench-publisher",
+            "--run-id",
+            &run_id,
+            "--id",
+            "0",
+            "--envs",
+            &k.to_string(),
+            "--fragment-steps",
+            &n.to_string(),
+            "--seconds",
+            &(secs + 12.0).to_string(),
+            "--echo",
+        ])
+        .spawn()
+        .context("spawning bench echo actor")?;
+    let publish = |version: u64| {
+        let header = WeightsHeader {
+            layout_version: LAYOUT_VERSION,
+            policy_version: version,
+            n_params: ROUND_TRIP_WEIGHTS as u32,
+            ..WeightsHeader::default()
+        };
+        ports.publish_weights(header, ROUND_TRIP_WEIGHTS, |w| w.fill(version as f32))
+    };
+    // Waits for the fragment answering `version`, republishing it every 100 ms until one comes
+    // (the first weights may go out before the actor has attached).
+    let answer = |version: u64, deadline: Duration| -> Result<()> {
+        let t0 = Instant::now();
+        let mut last_publish = Instant::now();
+        publish(version)?;
+        loop {
+            let mut got = false;
+            ports.drain_fragments(|h, _| got |= h.seq == version)?;
+            if got {
+                return Ok(());
+            }
+            if t0.elapsed() > deadline {
+                anyhow::bail!("no answer to weights version {version} within {deadline:?}");
+            }
+            if last_publish.elapsed() > Duration::from_millis(100) {
+                publish(version)?;
+                last_publish = Instant::now();
+            }
+            ports.wait(Duration::from_millis(100))?;
+        }
+    };
+    let result = (|| {
+        answer(0, Duration::from_secs(10))?;
+        let mut times = Vec::new();
+        let t0 = Instant::now();
+        let mut version = 0;
+        while t0.elapsed().as_secs_f64() < secs {
+            version += 1;
+            let t = Instant::now();
+            answer(version, Duration::from_secs(5))?;
+            times.push(t.elapsed().as_secs_f64() * 1e6);
+        }
+        let rate = times.len() as f64 / t0.elapsed().as_secs_f64();
+        times.sort_by(f64::total_cmp);
+        let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+        Ok((rate, q(0.5), q(0.99)))
+    })();
+    let _ = child.kill();
+    let _ = child.wait();
+    result
 }
 
 /// CPU time this thread has used, in seconds (`CLOCK_THREAD_CPUTIME_ID`).
@@ -229,13 +321,36 @@ fn ingest(publishers: usize, k: usize, n: usize, secs: f64) -> Result<(f64, f64,
     Ok((rows as f64 / dt, frags as f64 / dt, lost))
 }
 
-/// `dail bench-publisher` (internal): publishes fragments as fast as it can.
+/// `dail bench-publisher` (internal): publishes fragments as fast as it can, or in echo mode
+/// answers each new weights version with one fragment.
 pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
     let spec = bench_spec(&a.run_id, 2);
     let l = RowLayout::new(OBS, ACT);
     let len = a.envs * a.fragment_steps * l.stride();
     let ports = ActorPorts::<Ipc>::new(&spec, a.id, len)?;
     let t0 = Instant::now();
+    if a.echo {
+        let mut last = None;
+        while t0.elapsed().as_secs_f64() < a.seconds {
+            let mut version = None;
+            ports.latest_weights(|h, _| version = Some(h.policy_version))?;
+            match version {
+                Some(v) if last != Some(v) => {
+                    last = Some(v);
+                    ports.send_fragment(len, |h, _| {
+                        h.actor_id = a.id as u32;
+                        h.seq = v;
+                        h.n_envs = a.envs as u32;
+                        h.n_steps = a.fragment_steps as u32;
+                        h.obs_dim = OBS as u32;
+                        h.act_dim = ACT as u32;
+                    })?;
+                }
+                _ => ports.wait(Duration::from_millis(100))?,
+            }
+        }
+        return Ok(());
+    }
     let mut seq = 0u64;
     while t0.elapsed().as_secs_f64() < a.seconds {
         ports.send_fragment(len, |h, rows| {

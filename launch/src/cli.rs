@@ -351,6 +351,10 @@ pub struct BenchPublisherArgs {
     /// Seconds to publish for.
     #[arg(long)]
     pub seconds: f64,
+    /// Echo mode (`transport/round_trip`): answer every new weights version with one fragment
+    /// carrying that version, instead of publishing as fast as possible.
+    #[arg(long)]
+    pub echo: bool,
 }
 
 /// Arguments of `dail demos`.

@@ -1,6 +1,7 @@
 //! Integration tests: every module launches the real `dail` binary.
 mod adroit;
 mod bad_input;
+mod bench;
 mod checkpoints;
 mod cli_help;
 mod env_replay;
