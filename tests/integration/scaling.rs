@@ -73,7 +73,13 @@ fn scale_two_to_four_to_one_while_training() {
     assert!(seq[first4..].contains(&1), "{seq:?}");
     let s = read_json(&run.join("summary.json"));
     assert!(s["env_steps_trained"].as_u64().unwrap() >= 40960, "{s}");
-    assert_eq!(s["stale_fragments"], 0, "{s}");
+    // A fragment in flight when its version completes without it (an actor that joined after
+    // the quota was split, or one that is leaving) reaches the learner after the update: it is
+    // dropped and counted, never trained on. With 512-step updates a few milliseconds apart this
+    // can happen once per actor that joined or left (2 + 3 here), and at no other time.
+    let stale = s["stale_fragments"].as_u64().unwrap();
+    eprintln!("scaling: {stale} stale fragments");
+    assert!(stale <= 5, "{stale} stale fragments: {s}");
 }
 
 /// `dail scale` on a run that is not training is a one-line error.
