@@ -473,10 +473,6 @@ impl Mlp {
         (out, jt)
     }
 
-    /// Kept for callers of the earlier caching design; there are no buffers to free now
-    /// (every call works in chunk-sized `malloc` buffers).
-    pub fn release_buffers(&self) {}
-
     /// `a` (`m × k`, row-major) times the `k × n` matrix `t`.
     fn matmul(&self, a: &[f32], m: usize, t: &Mat) -> Vec<f32> {
         let k = t.shape().0;
@@ -1042,8 +1038,8 @@ mod tests {
         }
     }
 
-    /// Large batches run on the caching work device (and multi-threaded gemm);
-    /// they must agree with the same rows pushed through in small chunks.
+    /// Large batches are cut into chunks and joined; they must agree with the same rows pushed
+    /// through in small calls of another size (50 rows).
     #[test]
     fn large_batches_match_small_chunks() {
         let mut rng = StdRng::seed_from_u64(9);
@@ -1081,7 +1077,6 @@ mod tests {
                 assert!(scaled_err(&big.grad_params, &gp) < 1e-5);
                 assert!(scaled_err(&big_jt, &to64(&jt)) < 1e-6);
             }
-            net.release_buffers();
             let x = randn(700 * 4, 1.0, &mut rng);
             assert_eq!(net.clone().forward(&x, 700), net.forward(&x, 700));
         }

@@ -328,6 +328,14 @@ pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
     let l = RowLayout::new(OBS, ACT);
     let len = a.envs * a.fragment_steps * l.stride();
     let ports = ActorPorts::<Ipc>::new(&spec, a.id, len)?;
+    let header = |h: &mut FragmentHeader, seq: u64| {
+        h.actor_id = a.id as u32;
+        h.seq = seq;
+        h.n_envs = a.envs as u32;
+        h.n_steps = a.fragment_steps as u32;
+        h.obs_dim = OBS as u32;
+        h.act_dim = ACT as u32;
+    };
     let t0 = Instant::now();
     if a.echo {
         let mut last = None;
@@ -337,14 +345,7 @@ pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
             match version {
                 Some(v) if last != Some(v) => {
                     last = Some(v);
-                    ports.send_fragment(len, |h, _| {
-                        h.actor_id = a.id as u32;
-                        h.seq = v;
-                        h.n_envs = a.envs as u32;
-                        h.n_steps = a.fragment_steps as u32;
-                        h.obs_dim = OBS as u32;
-                        h.act_dim = ACT as u32;
-                    })?;
+                    ports.send_fragment(len, |h, _| header(h, v))?;
                 }
                 _ => ports.wait(Duration::from_millis(100))?,
             }
@@ -354,12 +355,7 @@ pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
     let mut seq = 0u64;
     while t0.elapsed().as_secs_f64() < a.seconds {
         ports.send_fragment(len, |h, rows| {
-            h.actor_id = a.id as u32;
-            h.seq = seq;
-            h.n_envs = a.envs as u32;
-            h.n_steps = a.fragment_steps as u32;
-            h.obs_dim = OBS as u32;
-            h.act_dim = ACT as u32;
+            header(h, seq);
             for (i, r) in rows.chunks_exact_mut(l.stride()).enumerate() {
                 r[l.reward()] = i as f32;
                 r[l.obs()] = seq as f32;
