@@ -592,6 +592,10 @@ fn sum_in_order(len: usize, parts: Vec<Vec<f32>>) -> Vec<f32> {
 
 /// `f(first_row, rows)` for each chunk of `batch`, in row order.
 fn over_chunks<R: Send>(batch: usize, f: impl Fn(usize, usize) -> R + Sync) -> Vec<R> {
+    // One chunk (an actor's few env copies): no list to build.
+    if (1..=CHUNK_ROWS).contains(&batch) {
+        return vec![f(0, batch)];
+    }
     let chunks: Vec<(usize, usize)> = (0..batch)
         .step_by(CHUNK_ROWS)
         .map(|r0| (r0, CHUNK_ROWS.min(batch - r0)))
