@@ -362,16 +362,6 @@ impl Default for Config {
     }
 }
 
-impl RunConfig {
-    /// The learner's thread count: `learner_threads`, or the number of cores when 0.
-    pub fn learner_threads(&self) -> usize {
-        match self.learner_threads {
-            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-            n => n,
-        }
-    }
-}
-
 impl Default for RunConfig {
     fn default() -> Self {
         Self {

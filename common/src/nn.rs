@@ -405,15 +405,11 @@ impl Mlp {
     /// # Panics
     /// As [`Mlp::vjp`].
     pub fn param_grad(&self, x: &[f32], batch: usize, grad_out: &[f32]) -> Vec<f32> {
-        expect_ok(self.check_input(x, batch), "param_grad");
         expect_ok(self.check_output(grad_out, batch), "param_grad");
-        let (ind, outd) = (self.in_dim(), self.out_dim());
-        let parts = over_chunks(batch, |r0, m| {
-            let g = &grad_out[r0 * outd..(r0 + m) * outd];
-            self.vjp_chunk(&x[r0 * ind..(r0 + m) * ind], m, |_| g.to_vec(), false)
-                .grad_params
-        });
-        sum_in_order(self.num_params(), parts)
+        let outd = self.out_dim();
+        self.param_grad_with(x, batch, |r0, out| {
+            grad_out[r0 * outd..r0 * outd + out.len()].to_vec()
+        })
     }
 
     /// `dL/dθ` of a loss whose gradient at a row depends on that row's output only, from
@@ -806,13 +802,13 @@ impl Adam {
     }
 }
 
-/// Pins rayon's global pool (used by dfdx/gemm matmul) to `n` threads; call once
-/// per process at start. Idempotent (ignores "already initialised"), so only the
-/// first call, made before any matmul, has an effect. `n = 0` counts as 1.
+/// Pins rayon's global pool (used by dfdx/gemm matmul and the chunks) to `n` threads; call
+/// once per process at start. `n = 0` means one per core. Idempotent (ignores "already
+/// initialised"), so only the first call, made before any matmul, has an effect.
 pub fn pin_threads(n: usize) {
     // Fails only if the global pool exists already, which is fine to ignore.
     let _ = rayon::ThreadPoolBuilder::new()
-        .num_threads(n.max(1))
+        .num_threads(n)
         .build_global();
 }
 

@@ -52,7 +52,7 @@ fn pin() {
 pub fn learner(a: RoleArgs) -> Result<()> {
     let (cfg, run_id) = load_run(&a.run)?;
     // Before any network computation: the first one would size rayon's pool by itself.
-    dail_common::nn::pin_threads(cfg.run.learner_threads());
+    dail_common::nn::pin_threads(cfg.run.learner_threads);
     let mut learner = Learner::<Ipc>::new(cfg, &a.run, &run_id)?;
     if a.resume {
         learner.resume_from_newest()?;
@@ -130,7 +130,7 @@ pub const EVAL_MD: &str = "eval.md";
 /// `DIR/eval.json` (with every episode's return and length) and `DIR/eval.md`.
 pub fn eval(a: EvalArgs) -> Result<()> {
     // Episodes are independent and run in parallel groups, one per core (same result).
-    dail_common::nn::pin_threads(std::thread::available_parallelism().map_or(1, |n| n.get()));
+    dail_common::nn::pin_threads(0);
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
