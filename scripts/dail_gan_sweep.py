@@ -19,6 +19,7 @@ import argparse
 import concurrent.futures
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -58,7 +59,9 @@ def run_one(dail, out, variant, task, seed):
     run = os.path.join(out, variant, f"{task}-s{seed}")
     summary = os.path.join(run, "summary.json")
     if not os.path.exists(summary):
-        os.makedirs(run, exist_ok=True)
+        # An unfinished run (no summary) starts over, as in `dail report`.
+        shutil.rmtree(run, ignore_errors=True)
+        os.makedirs(os.path.dirname(run), exist_ok=True)
         keys = dict(BASE, **ALL[variant])
         cfg = os.path.join(out, variant, f"{task}-s{seed}.toml")
         with open(cfg, "w") as f:
