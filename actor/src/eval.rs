@@ -1,11 +1,20 @@
 //! Deterministic evaluation: run a policy's mode (argmax / mean) for a number of episodes, in a
 //! given domain (the learner domain of a run), with the success rate where the env reports one.
+//!
+//! Episode `e` of an evaluation with seed `s` resets from the stream `(s, e)` and (for random
+//! actions) draws them from its own stream `(s, e)`, so every episode is a function of
+//! `(seed, episode index)` alone: the same wherever and by whom it runs. The actor worker runs
+//! the learner's evaluations one episode at a time ([`run_episode`]); `dail eval` runs them in
+//! its own process ([`evaluate`], [`evaluate_random`], [`evaluate_adapted`]).
 
+use dail_common::adapted_policy::AdaptedPolicy;
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
-use serde::{Deserialize, Serialize};
+use rand::rngs::StdRng;
 
-use crate::env::{make_env_with, ActionSpace, AdroitDomain};
+pub use dail_common::eval_result::{EpisodeOutcome, EvalResult};
+
+use crate::env::{make_env_with, ActionSpace, AdroitDomain, Env};
 use crate::error::ActorError;
 use crate::seeding::{purpose, stream};
 
@@ -13,66 +22,6 @@ use crate::seeding::{purpose, stream};
 /// ([`crate::env::Env::info_success`]) is set on more than this many of its steps: the D4RL /
 /// mj_envs rule for the Adroit tasks ("goal achieved for more than 25 of the 200 steps").
 pub const SUCCESS_STEPS: usize = 25;
-
-/// Returns and lengths of evaluation episodes, with summary statistics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EvalResult {
-    /// Mean episodic return.
-    pub mean: f64,
-    /// Population standard deviation of the episodic return.
-    pub std: f64,
-    /// Number of episodes.
-    pub episodes: usize,
-    /// Every episode's return.
-    pub returns: Vec<f64>,
-    /// Every episode's length.
-    pub lengths: Vec<usize>,
-    /// Fraction of successful episodes (more than [`SUCCESS_STEPS`] steps with the success flag);
-    /// `None` for envs without a success flag (the classic-control ones).
-    #[serde(default)]
-    pub success_rate: Option<f64>,
-    /// Every episode's success flag (`None` as for `success_rate`).
-    #[serde(default)]
-    pub successes: Option<Vec<bool>>,
-}
-
-impl EvalResult {
-    /// Summarises a list of (return, length) pairs.
-    pub fn from_episodes(returns: Vec<f64>, lengths: Vec<usize>) -> Self {
-        let n = returns.len().max(1) as f64;
-        let mean = returns.iter().sum::<f64>() / n;
-        let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-        Self {
-            mean,
-            std,
-            episodes: returns.len(),
-            returns,
-            lengths,
-            success_rate: None,
-            successes: None,
-        }
-    }
-
-    /// Summarises episode outcomes in order; success flags are kept if every episode has one.
-    fn from_outcomes(outcomes: Vec<Outcome>) -> Self {
-        let returns = outcomes.iter().map(|o| o.0).collect();
-        let lengths = outcomes.iter().map(|o| o.1).collect();
-        let r = Self::from_episodes(returns, lengths);
-        match outcomes.iter().map(|o| o.2).collect::<Option<Vec<bool>>>() {
-            Some(s) if !s.is_empty() => r.with_successes(s),
-            _ => r,
-        }
-    }
-
-    /// Adds every episode's success flag (one per episode).
-    pub fn with_successes(mut self, successes: Vec<bool>) -> Self {
-        debug_assert_eq!(successes.len(), self.episodes);
-        let n = successes.len().max(1) as f64;
-        self.success_rate = Some(successes.iter().filter(|&&s| s).count() as f64 / n);
-        self.successes = Some(successes);
-        self
-    }
-}
 
 /// Runs `episodes` episodes of `env_id` in `domain`, `choose(obs, action)` picking each action
 /// (for policies that are not a [`Policy`], e.g. GAMA-PA's composition of maps).
@@ -85,14 +34,16 @@ pub fn evaluate_with(
     seed: u64,
     mut choose: impl FnMut(&[f32], &mut [f32]),
 ) -> Result<EvalResult, ActorError> {
-    let outcomes = run_episodes(env_id, domain, 0..episodes, seed, &mut choose)?;
-    Ok(EvalResult::from_outcomes(outcomes))
+    let outcomes = run_episodes(env_id, domain, 0..episodes, seed, &mut |_, o, a| {
+        choose(o, a)
+    })?;
+    Ok(EvalResult::from_outcomes(&outcomes))
 }
 
 /// [`evaluate_with`] with the episodes split into one contiguous group per thread of rayon's
-/// pool, each with its own env and its own chooser from `make_choose`. Episodes are
-/// independent (each resets from its own stream, and MuJoCo envs reset all their data), so the
-/// result is the same for any thread count.
+/// pool, each with its own env and its own chooser from `make_choose`; the chooser is told the
+/// episode index first. Episodes are independent (each resets from its own stream, and MuJoCo
+/// envs reset all their data), so the result is the same for any thread count.
 pub fn evaluate_parallel<C>(
     env_id: &str,
     domain: &AdroitDomain,
@@ -101,7 +52,7 @@ pub fn evaluate_parallel<C>(
     make_choose: impl Fn() -> C + Sync,
 ) -> Result<EvalResult, ActorError>
 where
-    C: FnMut(&[f32], &mut [f32]),
+    C: FnMut(usize, &[f32], &mut [f32]),
 {
     use rayon::prelude::*;
     let groups = rayon::current_num_threads().clamp(1, episodes.max(1));
@@ -113,13 +64,9 @@ where
             run_episodes(env_id, domain, range, seed, &mut make_choose())
         })
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(EvalResult::from_outcomes(
-        parts.into_iter().flatten().collect(),
-    ))
+    let outcomes: Vec<EpisodeOutcome> = parts.into_iter().flatten().collect();
+    Ok(EvalResult::from_outcomes(&outcomes))
 }
-
-/// One episode's return, length and (for envs that report it) success.
-type Outcome = (f64, usize, Option<bool>);
 
 /// Episodes `range` of an evaluation (see [`evaluate_with`]) on one env.
 fn run_episodes(
@@ -127,38 +74,80 @@ fn run_episodes(
     domain: &AdroitDomain,
     range: std::ops::Range<usize>,
     seed: u64,
-    choose: &mut impl FnMut(&[f32], &mut [f32]),
-) -> Result<Vec<Outcome>, ActorError> {
+    choose: &mut impl FnMut(usize, &[f32], &mut [f32]),
+) -> Result<Vec<EpisodeOutcome>, ActorError> {
     let mut env = make_env_with(env_id, domain)?;
-    let spec = env.spec().clone();
+    range
+        .map(|e| run_episode(env.as_mut(), seed, e, |o, a| choose(e, o, a)))
+        .collect()
+}
+
+/// Episode `episode` of an evaluation with seed base `seed`, on `env` (reset here from the
+/// stream `(seed, episode)`), `choose(obs, action)` picking each action.
+pub fn run_episode(
+    env: &mut dyn Env,
+    seed: u64,
+    episode: usize,
+    mut choose: impl FnMut(&[f32], &mut [f32]),
+) -> Result<EpisodeOutcome, ActorError> {
+    let spec = env.spec();
     let mut obs = vec![0.0f32; spec.obs_dim];
     let mut action = vec![0.0f32; spec.action_space.dim()];
-    let mut out = Vec::with_capacity(range.len());
-    for e in range {
-        let mut rng = stream(seed, u64::MAX, purpose::EVAL, e as u64);
-        env.reset(&mut rng, &mut obs);
-        let (mut ret, mut len, mut ok_steps) = (0.0, 0, 0);
-        let mut reports_success = false;
-        loop {
-            choose(&obs, &mut action);
-            let step = env.step(&action, &mut obs)?;
-            ret += step.reward;
-            len += 1;
-            if let Some(ok) = env.info_success() {
-                reports_success = true;
-                ok_steps += usize::from(ok);
-            }
-            if step.terminated || step.truncated {
-                break;
+    let mut rng = stream(seed, u64::MAX, purpose::EVAL, episode as u64);
+    env.reset(&mut rng, &mut obs);
+    let (mut ret, mut len, mut ok_steps) = (0.0, 0, 0);
+    let mut reports_success = false;
+    loop {
+        choose(&obs, &mut action);
+        let step = env.step(&action, &mut obs)?;
+        ret += step.reward;
+        len += 1;
+        if let Some(ok) = env.info_success() {
+            reports_success = true;
+            ok_steps += usize::from(ok);
+        }
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    Ok(EpisodeOutcome {
+        episode_return: ret,
+        length: len,
+        success: reports_success.then_some(ok_steps > SUCCESS_STEPS),
+    })
+}
+
+/// The deterministic chooser of a policy: normalise, then the mode (argmax / mean).
+pub fn policy_mode<'a>(
+    policy: &'a Policy,
+    norm: &'a ObsNormalizer,
+) -> impl FnMut(&[f32], &mut [f32]) + 'a {
+    let mut nobs = vec![0.0f32; policy.obs_dim()];
+    let mut logp = [0.0f32];
+    // Deterministic actions draw nothing; `act` only needs a generator to hand.
+    let mut dummy = stream(0, u64::MAX, purpose::ACTION, 0);
+    move |obs: &[f32], action: &mut [f32]| {
+        norm.apply(obs, &mut nobs);
+        policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+    }
+}
+
+/// The random control's stream for episode `episode` of an evaluation with seed `seed`.
+pub fn random_action_stream(seed: u64, episode: usize) -> StdRng {
+    stream(seed, u64::MAX, purpose::EVAL_ACTION, episode as u64)
+}
+
+/// A uniformly random action of `space` into `action`.
+pub fn random_action(space: &ActionSpace, rng: &mut StdRng, action: &mut [f32]) {
+    use rand::Rng;
+    match space {
+        ActionSpace::Discrete(n) => action[0] = rng.gen_range(0..*n) as f32,
+        ActionSpace::Box { low, high } => {
+            for (j, a) in action.iter_mut().enumerate() {
+                *a = rng.gen_range(low[j]..=high[j]);
             }
         }
-        out.push((
-            ret,
-            len,
-            reports_success.then_some(ok_steps > SUCCESS_STEPS),
-        ));
     }
-    Ok(out)
 }
 
 /// Runs `episodes` episodes of `env_id` in `domain` with deterministic actions (argmax / mean).
@@ -171,14 +160,22 @@ pub fn evaluate(
     seed: u64,
 ) -> Result<EvalResult, ActorError> {
     evaluate_parallel(env_id, domain, episodes, seed, || {
-        let mut nobs = vec![0.0f32; policy.obs_dim()];
-        let mut logp = [0.0f32];
-        // Deterministic actions draw nothing; `act` only needs a generator to hand.
-        let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
-        move |obs: &[f32], action: &mut [f32]| {
-            norm.apply(obs, &mut nobs);
-            policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
-        }
+        let mut mode = policy_mode(policy, norm);
+        move |_, obs: &[f32], action: &mut [f32]| mode(obs, action)
+    })
+}
+
+/// Runs `episodes` episodes of `env_id` in `domain` with GAMA-PA's adapted policy (as
+/// [`evaluate`] for a policy).
+pub fn evaluate_adapted(
+    policy: &AdaptedPolicy,
+    env_id: &str,
+    domain: &AdroitDomain,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalResult, ActorError> {
+    evaluate_parallel(env_id, domain, episodes, seed, || {
+        |_, obs: &[f32], action: &mut [f32]| policy.act(obs, action)
     })
 }
 
@@ -202,13 +199,10 @@ pub fn trace(
     domain: &AdroitDomain,
     seed: u64,
 ) -> Result<Trace, ActorError> {
-    let mut nobs = vec![0.0f32; policy.obs_dim()];
-    let mut logp = [0.0f32];
-    let mut dummy = stream(seed, u64::MAX, purpose::ACTION, 0);
+    let mut mode = policy_mode(policy, norm);
     let (mut observations, mut actions) = (vec![], vec![]);
     let r = evaluate_with(env_id, domain, 1, seed, |obs, action| {
-        norm.apply(obs, &mut nobs);
-        policy.act(&nobs, 1, true, &mut dummy, action, &mut logp);
+        mode(obs, action);
         observations.push(obs.to_vec());
         actions.push(action.to_vec());
     })?;
@@ -220,22 +214,24 @@ pub fn trace(
 }
 
 /// Runs `episodes` episodes of `env_id` in `domain` with uniformly random actions (the
-/// random-policy control), from the same evaluation starts as [`evaluate`].
+/// random-policy control), from the same evaluation starts as [`evaluate`]; episode `e` draws
+/// its actions from [`random_action_stream`]`(seed, e)`.
 pub fn evaluate_random(
     env_id: &str,
     domain: &AdroitDomain,
     episodes: usize,
     seed: u64,
 ) -> Result<EvalResult, ActorError> {
-    use rand::Rng;
     let space = crate::env::env_spec(env_id)?.action_space;
-    let mut act_rng = stream(seed, u64::MAX, purpose::ACTION, 1);
-    evaluate_with(env_id, domain, episodes, seed, |_, action| match &space {
-        ActionSpace::Discrete(n) => action[0] = act_rng.gen_range(0..*n) as f32,
-        ActionSpace::Box { low, high } => {
-            for (j, a) in action.iter_mut().enumerate() {
-                *a = act_rng.gen_range(low[j]..=high[j]);
+    evaluate_parallel(env_id, domain, episodes, seed, || {
+        let mut rng: Option<(usize, StdRng)> = None;
+        let space = &space;
+        move |e, _: &[f32], action: &mut [f32]| {
+            if rng.as_ref().is_none_or(|(i, _)| *i != e) {
+                rng = Some((e, random_action_stream(seed, e)));
             }
+            let (_, r) = rng.as_mut().expect("set above");
+            random_action(space, r, action);
         }
     })
 }
@@ -250,7 +246,7 @@ mod tests {
         let cfg = dail_common::config::Config::for_task("pendulum").unwrap();
         let spec = crate::env::env_spec("Pendulum-v1").unwrap();
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let policy = crate::policy_for(&cfg, &spec, &mut rng);
+        let policy = Policy::for_run(&cfg, &spec, &mut rng);
         let norm = ObsNormalizer::identity(spec.obs_dim);
         let nominal = AdroitDomain::NOMINAL;
         let t = trace(&policy, &norm, "Pendulum-v1", &nominal, 7).unwrap();
@@ -270,7 +266,7 @@ mod tests {
         let cfg = dail_common::config::Config::for_task("door").unwrap();
         let spec = crate::env::env_spec("AdroitHandDoor-v1").unwrap();
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-        let policy = crate::policy_for(&cfg, &spec, &mut rng);
+        let policy = Policy::for_run(&cfg, &spec, &mut rng);
         let norm = ObsNormalizer::identity(spec.obs_dim);
         let nominal = evaluate(&policy, &norm, spec.id, &AdroitDomain::NOMINAL, 2, 1).unwrap();
         assert_eq!(nominal.success_rate, Some(0.0));
@@ -292,7 +288,7 @@ mod tests {
             let env_id = dail_common::config::task(task).unwrap().learner_env;
             let spec = crate::env::env_spec(env_id).unwrap();
             let mut rng = rand::rngs::StdRng::seed_from_u64(4);
-            let policy = crate::policy_for(&cfg, &spec, &mut rng);
+            let policy = Policy::for_run(&cfg, &spec, &mut rng);
             let norm = ObsNormalizer::identity(spec.obs_dim);
             let domain = crate::learner_domain(&cfg);
             let run = |threads: usize| {
@@ -306,21 +302,9 @@ mod tests {
             assert_eq!(one.episodes, 5);
             assert_eq!(one, run(2), "{task}");
             assert_eq!(one, run(4), "{task}");
-            let mut nobs = vec![0.0f32; spec.obs_dim];
-            let mut dummy = stream(9, u64::MAX, purpose::ACTION, 0);
-            let sequential = evaluate_with(env_id, &domain, 5, 9, |obs, action| {
-                norm.apply(obs, &mut nobs);
-                policy.act(&nobs, 1, true, &mut dummy, action, &mut [0.0]);
-            })
-            .unwrap();
+            let sequential =
+                evaluate_with(env_id, &domain, 5, 9, policy_mode(&policy, &norm)).unwrap();
             assert_eq!(one, sequential, "{task}");
         }
-    }
-
-    #[test]
-    fn success_rate_counts_episodes() {
-        let r = EvalResult::from_episodes(vec![1.0, 2.0, 3.0, 4.0], vec![200; 4])
-            .with_successes(vec![true, false, true, true]);
-        assert_eq!(r.success_rate, Some(0.75));
     }
 }

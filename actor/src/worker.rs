@@ -7,23 +7,34 @@
 //! next version. Episodes run on across versions (as in SB3/CleanRL rollouts); every fragment
 //! carries the version that chose all of its actions.
 //!
+//! Evaluation: the learner asks for evaluation episodes of a policy version (an `EvalRequest`
+//! naming this actor's share). They take priority over collecting: each poll runs one whole
+//! episode on a separate env (so the rollout envs and streams are untouched) and sends its
+//! outcome back; episode `e` is a function of the request's seed and `e` alone.
+//!
 //! The worker is a state machine driven by [`ActorWorker::poll`], so the same code runs in its
 //! own process ([`ActorWorker::run`]) or interleaved with the learner in one thread (serial mode).
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+use dail_common::adapted_policy::{AdaptedModel, AdaptedPolicy};
 use dail_common::config::Config;
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use dail_common::transport::{ActorPorts, TransportSpec};
-use dail_common::wire::{run_tag, ActorState, Heartbeat, RowLayout, LAYOUT_VERSION};
+use dail_common::wire::{
+    run_tag, ActorState, EvalDomain, EvalEpisode, Heartbeat, PolicyForm, RowLayout, LAYOUT_VERSION,
+    NO_SUCCESS_FLAG,
+};
 use iceoryx2::prelude::Service;
 use rand::rngs::StdRng;
 
-use crate::env::{make_env_with, Env, EnvSpec};
+use crate::env::{make_env_with, AdroitDomain, Env, EnvSpec};
 use crate::error::ActorError;
+use crate::eval::{policy_mode, random_action, random_action_stream, run_episode};
 use crate::seeding::{purpose, stream};
-use crate::{learner_domain, policy_for, transport_spec};
+use crate::{expert_domain, learner_domain};
 
 /// What one call of [`ActorWorker::poll`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,6 +67,28 @@ pub struct ActorStats {
     pub collect: Duration,
     /// Wall time of [`ActorWorker::run`].
     pub wall: Duration,
+    /// Evaluation episodes run for the learner.
+    pub eval_episodes: u64,
+    /// Time spent in them.
+    pub eval: Duration,
+}
+
+/// One evaluation episode this actor was asked to run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct EvalJob {
+    eval_id: u64,
+    epoch: u32,
+    version: u64,
+    seed: u64,
+    form: PolicyForm,
+    domain: EvalDomain,
+    episode: u32,
+}
+
+/// Where evaluation episodes run: an env id and its physics.
+struct EvalDomains {
+    learner: (String, AdroitDomain),
+    expert: (String, AdroitDomain),
 }
 
 /// What [`ActorWorker::snapshot`] captures.
@@ -90,7 +123,6 @@ pub struct ActorWorker<S: Service> {
     act_rng: StdRng,
     policy: Policy,
     norm: ObsNormalizer,
-    obs_clip: f32,
     version: Option<u64>,
     epoch: u32,
     quota_left: usize,
@@ -109,12 +141,17 @@ pub struct ActorWorker<S: Service> {
     last_heartbeat: Option<Instant>,
     state: ActorState,
     stats: ActorStats,
+    eval_jobs: VecDeque<EvalJob>,
+    eval_envs: Vec<(EvalDomain, Box<dyn Env>)>,
+    eval_domains: EvalDomains,
+    /// GAMA-PA's adapted policy, with the (version, epoch) of the weights that carried it.
+    adapted: Option<(u64, u32, AdaptedPolicy)>,
 }
 
 impl<S: Service> ActorWorker<S> {
     /// Builds the env copies (reset from this actor's streams) and opens the ports.
     pub fn new(cfg: &Config, run_id: &str, actor_id: usize) -> Result<Self, ActorError> {
-        let tspec: TransportSpec = transport_spec(cfg, run_id)?;
+        let tspec = TransportSpec::for_run(cfg, run_id)?;
         let k = cfg.actor.envs_per_actor;
         let mut envs = Vec::with_capacity(k);
         let mut env_rngs = Vec::with_capacity(k);
@@ -135,7 +172,7 @@ impl<S: Service> ActorWorker<S> {
             );
         }
         let mut init_rng = stream(cfg.seed, actor_id as u64, purpose::ACTION, u64::MAX);
-        let policy = policy_for(cfg, &spec, &mut init_rng);
+        let policy = Policy::for_run(cfg, &spec, &mut init_rng);
         Ok(Self {
             id: actor_id,
             ports,
@@ -145,7 +182,6 @@ impl<S: Service> ActorWorker<S> {
             act_rng: stream(cfg.seed, actor_id as u64, purpose::ACTION, 0),
             policy,
             norm: ObsNormalizer::identity(spec.obs_dim),
-            obs_clip: cfg.policy.obs_clip,
             version: None,
             epoch: 0,
             quota_left: 0,
@@ -164,6 +200,13 @@ impl<S: Service> ActorWorker<S> {
             last_heartbeat: None,
             state: ActorState::Starting,
             stats: ActorStats::default(),
+            eval_jobs: VecDeque::new(),
+            eval_envs: vec![],
+            eval_domains: EvalDomains {
+                learner: (cfg.env_id().to_string(), domain),
+                expert: (cfg.expert_env_id().to_string(), expert_domain(cfg)),
+            },
+            adapted: None,
             spec,
         })
     }
@@ -215,12 +258,20 @@ impl<S: Service> ActorWorker<S> {
         Ok(())
     }
 
-    /// Does one bounded piece of work: take new weights if any, send one fragment if the quota
-    /// is not done, heartbeat when due.
+    /// Does one bounded piece of work: take new weights and evaluation requests if any, run one
+    /// evaluation episode if one is ready (they come first), else send one fragment if the
+    /// quota is not done; heartbeat when due.
     pub fn poll(&mut self) -> Result<Poll, ActorError> {
         if self.take_weights()? {
             self.heartbeat(ActorState::Leaving)?;
             return Ok(Poll::Shutdown);
+        }
+        self.take_eval_requests()?;
+        if let Some(job) = self.next_eval_job() {
+            self.state = ActorState::Evaluating;
+            self.run_eval_job(job)?;
+            self.heartbeat_if_due()?;
+            return Ok(Poll::Busy);
         }
         if self.quota_left == 0 && !self.wait_for_weights && self.version.is_some() {
             // Throughput mode: keep going under the held version.
@@ -235,15 +286,139 @@ impl<S: Service> ActorWorker<S> {
             };
             Poll::Busy
         } else {
+            if self.state == ActorState::Evaluating {
+                self.state = ActorState::Waiting;
+            }
             Poll::Idle
         };
+        self.heartbeat_if_due()?;
+        Ok(result)
+    }
+
+    fn heartbeat_if_due(&mut self) -> Result<(), ActorError> {
         let due = self
             .last_heartbeat
             .is_none_or(|t| t.elapsed() >= self.heartbeat_every);
         if due {
             self.heartbeat(self.state)?;
         }
-        Ok(result)
+        Ok(())
+    }
+
+    /// Queues the episodes of every new evaluation request that names this actor.
+    fn take_eval_requests(&mut self) -> Result<(), ActorError> {
+        let (id, tag) = (self.id as u32, self.run_tag);
+        let jobs = &mut self.eval_jobs;
+        let t0 = Instant::now();
+        self.ports.drain_eval_requests(|h, shares| {
+            let (Some(form), Some(domain)) = (
+                PolicyForm::from_u32(h.policy_form),
+                EvalDomain::from_u32(h.domain),
+            ) else {
+                return;
+            };
+            if h.layout_version != LAYOUT_VERSION || h.run_tag != tag {
+                return;
+            }
+            for share in shares.iter().filter(|s| s.actor_id == id) {
+                for episode in share.first..share.first + share.count {
+                    let job = EvalJob {
+                        eval_id: h.eval_id,
+                        epoch: h.learner_epoch,
+                        version: h.policy_version,
+                        seed: h.seed,
+                        form,
+                        domain,
+                        episode,
+                    };
+                    if !jobs.contains(&job) {
+                        jobs.push_back(job);
+                    }
+                }
+            }
+        })?;
+        self.stats.transport += t0.elapsed();
+        Ok(())
+    }
+
+    /// The oldest queued evaluation episode if this actor holds what it needs (the learner's
+    /// epoch, and the weights version of its policy form); stale ones are dropped.
+    fn next_eval_job(&mut self) -> Option<EvalJob> {
+        let (epoch, version) = (self.epoch, self.version);
+        let adapted = self.adapted.as_ref().map(|(v, e, _)| (*v, *e));
+        // Episodes of an older version than ours are stale (the learner moved on).
+        self.eval_jobs.retain(|j| {
+            j.epoch != epoch
+                || j.form == PolicyForm::Random
+                || match j.form {
+                    PolicyForm::Adapted => adapted.is_none_or(|(v, _)| j.version >= v),
+                    _ => version.is_none_or(|v| j.version >= v),
+                }
+        });
+        let job = *self.eval_jobs.front()?;
+        let ready = job.epoch == epoch
+            && match job.form {
+                PolicyForm::Random => true,
+                PolicyForm::Policy => version == Some(job.version),
+                PolicyForm::Adapted => adapted == Some((job.version, job.epoch)),
+            };
+        if ready {
+            self.eval_jobs.pop_front()
+        } else {
+            None
+        }
+    }
+
+    /// Runs one evaluation episode and sends its outcome.
+    fn run_eval_job(&mut self, job: EvalJob) -> Result<(), ActorError> {
+        let t0 = Instant::now();
+        let slot = match self.eval_envs.iter().position(|(d, _)| *d == job.domain) {
+            Some(i) => i,
+            None => {
+                let (id, domain) = match job.domain {
+                    EvalDomain::Learner => &self.eval_domains.learner,
+                    EvalDomain::Expert => &self.eval_domains.expert,
+                };
+                self.eval_envs
+                    .push((job.domain, make_env_with(id, domain)?));
+                self.eval_envs.len() - 1
+            }
+        };
+        let env = self.eval_envs[slot].1.as_mut();
+        let e = job.episode as usize;
+        let outcome = match job.form {
+            PolicyForm::Policy => {
+                run_episode(env, job.seed, e, policy_mode(&self.policy, &self.norm))?
+            }
+            PolicyForm::Random => {
+                let space = env.spec().action_space.clone();
+                let mut rng: StdRng = random_action_stream(job.seed, e);
+                run_episode(env, job.seed, e, |_, a| random_action(&space, &mut rng, a))?
+            }
+            PolicyForm::Adapted => {
+                let (_, _, p) = self
+                    .adapted
+                    .as_ref()
+                    .expect("ready implies the adapted policy");
+                run_episode(env, job.seed, e, |o, a| p.act(o, a))?
+            }
+        };
+        self.stats.eval += t0.elapsed();
+        self.stats.eval_episodes += 1;
+        let t1 = Instant::now();
+        self.ports.send_eval_result(EvalEpisode {
+            layout_version: LAYOUT_VERSION,
+            actor_id: self.id as u32,
+            run_tag: self.run_tag,
+            learner_epoch: job.epoch,
+            episode: job.episode,
+            eval_id: job.eval_id,
+            episode_return: outcome.episode_return,
+            length: outcome.length as u32,
+            success: outcome.success.map_or(NO_SUCCESS_FLAG, u32::from),
+        })?;
+        self.stats.transport += t1.elapsed();
+        Ok(())
     }
 
     /// Runs until the learner shuts the run down or this process is asked to terminate.
@@ -271,9 +446,9 @@ impl<S: Service> ActorWorker<S> {
         let (tag, current, epoch) = (self.run_tag, self.version, self.epoch);
         let policy = &mut self.policy;
         let norm = &mut self.norm;
-        let clip = self.obs_clip;
         let obs_dim = self.spec.obs_dim;
         let mut quota = None;
+        let mut adapted = None;
         let t0 = Instant::now();
         let mut copying = Duration::ZERO;
         self.ports.latest_weights(|h, payload| {
@@ -289,6 +464,18 @@ impl<S: Service> ActorWorker<S> {
             }
             // A new learner incarnation (restart) is always followed, even to a lower version.
             if h.learner_epoch == epoch && current.is_some_and(|v| h.policy_version <= v) {
+                return;
+            }
+            if h.policy_form == PolicyForm::Adapted as u32 {
+                match AdaptedModel::from_flat(payload).map(|m| m.policy()) {
+                    Ok(Ok(p)) => {
+                        adapted = Some((h.policy_version, h.learner_epoch, p));
+                        quota = Some((h.policy_version, h.learner_epoch, 0));
+                        outcome = Ok(Some(false));
+                    }
+                    Ok(Err(e)) => outcome = bad(e.to_string()),
+                    Err(e) => outcome = bad(e.to_string()),
+                }
                 return;
             }
             let n = h.n_params as usize;
@@ -309,13 +496,20 @@ impl<S: Service> ActorWorker<S> {
                 outcome = bad(e.to_string());
                 return;
             }
-            *norm = ObsNormalizer::read_from(&payload[n..], obs_dim, clip);
+            *norm = ObsNormalizer::read_from(&payload[n..], obs_dim, h.obs_clip);
             quota = Some((h.policy_version, h.learner_epoch, h.steps_per_env as usize));
             outcome = Ok(Some(false));
             copying = t_copy.elapsed();
         })?;
         self.stats.transport += t0.elapsed().saturating_sub(copying);
+        if adapted.is_some() {
+            self.adapted = adapted;
+        }
         if let Some((v, e, q)) = quota {
+            if e != self.epoch {
+                // A new learner incarnation: the dead one's evaluations are void.
+                self.eval_jobs.retain(|j| j.epoch == e);
+            }
             // Random streams restart per version (functions of seed, actor, env copy and
             // version), so a resumed run draws exactly what an uninterrupted one would.
             self.act_rng = stream(self.seed, self.id as u64, purpose::ACTION, v + 1);

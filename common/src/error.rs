@@ -31,6 +31,9 @@ pub enum CommonError {
     /// A received message does not belong to this run or has another layout.
     #[error("wire: {0}")]
     Wire(String),
+    /// An environment id that is not registered.
+    #[error(transparent)]
+    UnknownEnv(#[from] crate::env_spec::UnknownEnv),
     /// A network shape mismatch.
     #[error(transparent)]
     Nn(#[from] crate::nn::NnError),

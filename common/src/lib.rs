@@ -1,5 +1,6 @@
 //! Shared pieces of DAIL-GAN: configuration, wire messages, transport and networks.
 //!
+//! - [`adapted_policy`]: GAMA-PA's deployable `ψ ∘ π_y ∘ φ` and its flat wire form;
 //! - [`checkpoint`]: learner checkpoints (safetensors + JSON metadata, one checksum, atomic);
 //! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
 //! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
@@ -10,18 +11,25 @@
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
-//! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
+//! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products;
+//! - [`eval_result`]: evaluation episodes' outcomes and their summary;
+//! - [`env_spec`]: the environment registry (ids, shapes, action spaces, time limits);
+//! - [`seeding`]: the run's random streams, functions of (seed, owner, purpose, index).
+pub mod adapted_policy;
 pub mod checkpoint;
 pub mod config;
 pub mod config_doc;
 pub mod dail_gan_config;
 pub mod dapg;
 pub mod demos;
+pub mod env_spec;
 pub mod error;
+pub mod eval_result;
 pub mod gama_pa_config;
 pub mod nn;
 pub mod normalizer;
 pub mod policy;
+pub mod seeding;
 pub mod transport;
 pub mod wire;
 

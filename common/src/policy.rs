@@ -16,6 +16,8 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::config::Config;
+use crate::env_spec::{ActionSpace, EnvSpec};
 use crate::nn::{Activation, Mlp, NnError};
 
 /// Kind of action distribution.
@@ -35,6 +37,14 @@ pub enum ActionHead {
 }
 
 impl ActionHead {
+    /// The head matching an env's action space.
+    pub fn for_space(space: &ActionSpace) -> Self {
+        match space {
+            ActionSpace::Discrete(n) => ActionHead::Categorical { n: *n },
+            ActionSpace::Box { low, .. } => ActionHead::Gaussian { dim: low.len() },
+        }
+    }
+
     /// Floats per action on the wire.
     pub fn act_dim(&self) -> usize {
         match self {
@@ -83,6 +93,19 @@ impl Policy {
             ActionHead::Categorical { .. } => vec![],
         };
         Self { net, head, log_std }
+    }
+
+    /// The policy architecture of a run for an env (`[policy]` keys; the learner and every
+    /// actor build the same one).
+    pub fn for_run(cfg: &Config, spec: &EnvSpec, rng: &mut impl Rng) -> Self {
+        Self::new(
+            spec.obs_dim,
+            ActionHead::for_space(&spec.action_space),
+            &cfg.policy.hidden,
+            cfg.policy.activation,
+            cfg.policy.log_std_init,
+            rng,
+        )
     }
 
     /// Observation dimension.

@@ -13,6 +13,8 @@
 //! | `fragments`  | pub/sub | `[f32]` + [`FragmentHeader`] | actors → learner |
 //! | `weights`    | pub/sub | `[f32]` + [`WeightsHeader`] (history 1) | learner → actors |
 //! | `heartbeats` | pub/sub | [`Heartbeat`] | actors → learner |
+//! | `eval-requests` | pub/sub | `[EvalShare]` + [`EvalRequest`] | learner → actors |
+//! | `eval-results` | pub/sub | [`EvalEpisode`] | actors → learner |
 //! | `to-learner` | event   | [`to_learner`] ids | actors → learner |
 //! | `to-actors`  | event   | [`to_actors`] ids | learner → actors |
 //!
@@ -37,7 +39,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 
 use crate::error::CommonError;
 use crate::wire::{
-    to_actors, to_learner, FragmentHeader, Heartbeat, WeightsHeader, LAYOUT_VERSION, MAX_EVENT_ID,
+    to_actors, to_learner, EvalEpisode, EvalRequest, EvalShare, FragmentHeader, Heartbeat,
+    WeightsHeader, LAYOUT_VERSION, MAX_EVENT_ID,
 };
 
 /// Inter-process transport (shared memory).
@@ -61,6 +64,19 @@ pub struct TransportSpec {
 }
 
 impl TransportSpec {
+    /// The transport settings of a run (identical in every process of it): the learner
+    /// domain's shapes, from the env registry.
+    pub fn for_run(cfg: &crate::config::Config, run_id: &str) -> Result<Self, CommonError> {
+        let spec = crate::env_spec::env_spec(cfg.env_id())?;
+        Ok(TransportSpec {
+            run_id: run_id.to_string(),
+            task: cfg.task.clone(),
+            obs_dim: spec.obs_dim,
+            act_dim: spec.action_space.dim(),
+            max_actors: cfg.transport.max_actors,
+        })
+    }
+
     fn name(&self, leaf: &str) -> Result<ServiceName, CommonError> {
         let s = format!("dail/{}/{}", self.run_id, leaf);
         ServiceName::new(&s).map_err(|e| CommonError::transport(format!("service name '{s}'"), e))
@@ -129,12 +145,19 @@ pub struct Services<S: Service> {
     fragments: PubSub<S, [f32], FragmentHeader>,
     weights: PubSub<S, [f32], WeightsHeader>,
     heartbeats: PubSub<S, Heartbeat, ()>,
+    eval_requests: PubSub<S, [EvalShare], EvalRequest>,
+    eval_results: PubSub<S, EvalEpisode, ()>,
     to_learner: EventSvc<S>,
     to_actors: EventSvc<S>,
 }
 
 /// Subscriber-side queue depth of the fragment service, per actor.
 pub const FRAGMENT_QUEUE: usize = 16;
+
+/// Subscriber-side queue depth of the evaluation results: one sample per episode, drained by
+/// the learner while it waits, so a whole evaluation of this many episodes fits even if the
+/// learner is busy meanwhile (the learner's final evaluation is 100 episodes by default).
+pub const EVAL_RESULT_QUEUE: usize = 1024;
 
 fn pubsub_error(what: &str, e: PublishSubscribeOpenOrCreateError) -> CommonError {
     let hint = match e {
@@ -216,6 +239,35 @@ pub fn open_services<S: Service>(
         .open_or_create_with_attributes(&attrs)
         .map_err(|e| pubsub_error(&format!("service {svc}"), e))?;
 
+    let svc = spec.name("eval-requests")?;
+    let eval_requests = node
+        .service_builder(&svc)
+        .publish_subscribe::<[EvalShare]>()
+        .user_header::<EvalRequest>()
+        .max_publishers(2)
+        .max_subscribers(max_ports)
+        .max_nodes(max_nodes)
+        // A request and a reassignment may both be waiting for a busy actor.
+        .subscriber_max_buffer_size(8)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create_with_attributes(&attrs)
+        .map_err(|e| pubsub_error(&format!("service {svc}"), e))?;
+
+    let svc = spec.name("eval-results")?;
+    let eval_results = node
+        .service_builder(&svc)
+        .publish_subscribe::<EvalEpisode>()
+        .max_publishers(max_ports)
+        .max_subscribers(2)
+        .max_nodes(max_nodes)
+        .subscriber_max_buffer_size(EVAL_RESULT_QUEUE)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create_with_attributes(&attrs)
+        .map_err(|e| pubsub_error(&format!("service {svc}"), e))?;
+
     let event = |leaf: &str| -> Result<EventSvc<S>, CommonError> {
         let svc = spec.name(leaf)?;
         node.service_builder(&svc)
@@ -235,6 +287,8 @@ pub fn open_services<S: Service>(
         fragments,
         weights,
         heartbeats,
+        eval_requests,
+        eval_results,
         to_learner,
         to_actors,
     })
@@ -263,7 +317,9 @@ pub struct LearnerPorts<S: Service> {
     services: Services<S>,
     fragments: Subscriber<S, [f32], FragmentHeader>,
     heartbeats: Subscriber<S, Heartbeat, ()>,
+    eval_results: Subscriber<S, EvalEpisode, ()>,
     weights: Publisher<S, [f32], WeightsHeader>,
+    eval_requests: Publisher<S, [EvalShare], EvalRequest>,
     listener: Listener<S>,
     notifier: Notifier<S>,
 }
@@ -283,13 +339,28 @@ impl<S: Service> LearnerPorts<S> {
             .subscriber_builder()
             .create()
             .map_err(|e| CommonError::transport("heartbeat subscriber", e))?;
+        let eval_results = services
+            .eval_results
+            .subscriber_builder()
+            .create()
+            .map_err(|e| CommonError::transport("eval result subscriber", e))?;
         let weights = services
             .weights
             .publisher_builder()
             .initial_max_slice_len(weights_len)
+            // GAMA-PA's adapted policy, published for its final evaluation, is larger.
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .max_loaned_samples(1)
             .create()
             .map_err(|e| CommonError::transport("weights publisher", e))?;
+        let eval_requests = services
+            .eval_requests
+            .publisher_builder()
+            .initial_max_slice_len(spec.max_actors.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| CommonError::transport("eval request publisher", e))?;
         let listener = services
             .to_learner
             .listener_builder()
@@ -304,7 +375,9 @@ impl<S: Service> LearnerPorts<S> {
             services,
             fragments,
             heartbeats,
+            eval_results,
             weights,
+            eval_requests,
             listener,
             notifier,
         })
@@ -313,6 +386,46 @@ impl<S: Service> LearnerPorts<S> {
     /// The run's services.
     pub fn services(&self) -> &Services<S> {
         &self.services
+    }
+
+    /// Publishes an evaluation request (`shares` says which actor runs which episodes) and
+    /// wakes the actors. Returns the number of actors it reached.
+    pub fn request_eval(
+        &self,
+        header: EvalRequest,
+        shares: &[EvalShare],
+    ) -> Result<usize, CommonError> {
+        let _ = self.eval_requests.update_connections();
+        let mut sample = self
+            .eval_requests
+            .loan_slice_uninit(shares.len())
+            .map_err(|e| CommonError::transport("loan eval request", e))?;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_slice(shares);
+        let receivers = sample
+            .send()
+            .map_err(|e| CommonError::transport("send eval request", e))?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(to_actors::EVAL_REQUEST))
+            .map_err(|e| CommonError::transport("notify actors", e))?;
+        Ok(receivers)
+    }
+
+    /// Hands every queued evaluation episode to `f`.
+    pub fn drain_eval_results(
+        &self,
+        mut f: impl FnMut(&EvalEpisode),
+    ) -> Result<usize, CommonError> {
+        let mut n = 0;
+        while let Some(sample) = self
+            .eval_results
+            .receive()
+            .map_err(|e| CommonError::transport("receive eval result", e))?
+        {
+            f(sample.payload());
+            n += 1;
+        }
+        Ok(n)
     }
 
     /// Connects the weights publisher to subscribers that attached since the last call, which
@@ -395,7 +508,9 @@ pub struct ActorPorts<S: Service> {
     services: Services<S>,
     fragments: Publisher<S, [f32], FragmentHeader>,
     heartbeats: Publisher<S, Heartbeat, ()>,
+    eval_results: Publisher<S, EvalEpisode, ()>,
     weights: Subscriber<S, [f32], WeightsHeader>,
+    eval_requests: Subscriber<S, [EvalShare], EvalRequest>,
     listener: Listener<S>,
     notifier: Notifier<S>,
 }
@@ -420,11 +535,21 @@ impl<S: Service> ActorPorts<S> {
             .publisher_builder()
             .create()
             .map_err(|e| CommonError::transport("heartbeat publisher", e))?;
+        let eval_results = services
+            .eval_results
+            .publisher_builder()
+            .create()
+            .map_err(|e| CommonError::transport("eval result publisher", e))?;
         let weights = services
             .weights
             .subscriber_builder()
             .create()
             .map_err(|e| CommonError::transport("weights subscriber", e))?;
+        let eval_requests = services
+            .eval_requests
+            .subscriber_builder()
+            .create()
+            .map_err(|e| CommonError::transport("eval request subscriber", e))?;
         let listener = services
             .to_actors
             .listener_builder()
@@ -439,7 +564,9 @@ impl<S: Service> ActorPorts<S> {
             services,
             fragments,
             heartbeats,
+            eval_results,
             weights,
+            eval_requests,
             listener,
             notifier,
         })
@@ -448,6 +575,34 @@ impl<S: Service> ActorPorts<S> {
     /// The run's services.
     pub fn services(&self) -> &Services<S> {
         &self.services
+    }
+
+    /// Hands every queued evaluation request (header and shares) to `f`, oldest first.
+    pub fn drain_eval_requests(
+        &self,
+        mut f: impl FnMut(&EvalRequest, &[EvalShare]),
+    ) -> Result<usize, CommonError> {
+        let mut n = 0;
+        while let Some(sample) = self
+            .eval_requests
+            .receive()
+            .map_err(|e| CommonError::transport("receive eval request", e))?
+        {
+            f(sample.user_header(), sample.payload());
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Publishes one evaluation episode's result and wakes the learner.
+    pub fn send_eval_result(&self, episode: EvalEpisode) -> Result<(), CommonError> {
+        self.eval_results
+            .send_copy(episode)
+            .map_err(|e| CommonError::transport("send eval result", e))?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(to_learner::EVAL_RESULT))
+            .map_err(|e| CommonError::transport("notify learner", e))?;
+        Ok(())
     }
 
     /// Blocks until the learner signals or `timeout` passes.

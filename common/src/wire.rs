@@ -11,7 +11,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every message layout below. Bump on any change.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// Header of a rollout fragment; the payload is `n_envs * n_steps` rows of [`RowLayout::stride`]
 /// floats, env-major (row `k * n_steps + t` is step `t` of env copy `k`).
@@ -45,8 +45,10 @@ pub struct FragmentHeader {
     pub actor_env_steps: u64,
 }
 
-/// Header of a weights broadcast; the payload is the flat policy parameters followed by the
-/// observation normaliser's mean and variance (`obs_dim` floats each).
+/// Header of a weights broadcast. For [`PolicyForm::Policy`] the payload is the flat policy
+/// parameters followed by the observation normaliser's mean and variance (`obs_dim` floats
+/// each); for [`PolicyForm::Adapted`] it is a flat [`crate::adapted_policy::AdaptedPolicy`]
+/// (`n_params` floats, normaliser included).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("dail::WeightsHeader")]
 #[repr(C)]
@@ -70,9 +72,137 @@ pub struct WeightsHeader {
     /// Random id of the learner process that published these weights. A restarted learner
     /// has a new one, so its version numbers never get confused with the dead one's.
     pub learner_epoch: u32,
+    /// [`PolicyForm`] of the payload, as u32.
+    pub policy_form: u32,
+    /// Clip bound of the observation normaliser (`[policy] obs_clip`, ∞ when off), so both
+    /// sides normalise with the very same snapshot.
+    pub obs_clip: f32,
     /// Reserved, zero.
     pub reserved: u32,
 }
+
+/// Which policy a weights message carries, or an evaluation runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PolicyForm {
+    /// The run's policy network with its normaliser (training and evaluation; its mode is
+    /// taken in evaluation: argmax / mean).
+    Policy = 0,
+    /// Uniformly random actions (the random control; no weights needed).
+    Random = 1,
+    /// GAMA-PA's adapted policy `ψ ∘ π_y ∘ φ` (evaluation only).
+    Adapted = 2,
+}
+
+impl PolicyForm {
+    /// Decodes the wire field.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Policy),
+            1 => Some(Self::Random),
+            2 => Some(Self::Adapted),
+            _ => None,
+        }
+    }
+}
+
+/// Where an evaluation's episodes run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum EvalDomain {
+    /// The run's learner domain (its env and `[learner_domain]` physics): every evaluation of
+    /// a trained policy.
+    Learner = 0,
+    /// The run's expert domain (its env and `[expert_domain]` physics); only
+    /// [`PolicyForm::Random`] runs there (the learner's policy acts in the learner domain).
+    Expert = 1,
+}
+
+impl EvalDomain {
+    /// Decodes the wire field.
+    pub fn from_u32(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Learner),
+            1 => Some(Self::Expert),
+            _ => None,
+        }
+    }
+}
+
+/// Header of an evaluation request (learner → actors). The payload is a list of
+/// [`EvalShare`]s: which actor runs which episodes. Episode `e` of evaluation `eval_id` resets
+/// from the stream `(seed, e)` whoever runs it, so the result depends on neither the number of
+/// actors nor which ones ran it. A later request with the same `eval_id` reassigns the
+/// episodes of an actor that died.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("dail::EvalRequest")]
+#[repr(C)]
+pub struct EvalRequest {
+    /// [`LAYOUT_VERSION`] of the sender.
+    pub layout_version: u32,
+    /// [`PolicyForm`] to run, as u32.
+    pub policy_form: u32,
+    /// [`run_tag`] of the run.
+    pub run_tag: u64,
+    /// [`WeightsHeader::learner_epoch`] of the requesting learner.
+    pub learner_epoch: u32,
+    /// [`EvalDomain`], as u32.
+    pub domain: u32,
+    /// Id of the evaluation, unique within a learner epoch.
+    pub eval_id: u64,
+    /// Weights version to evaluate (the actor runs the shares once it holds it; ignored for
+    /// [`PolicyForm::Random`]).
+    pub policy_version: u64,
+    /// Seed base of the episodes' random streams.
+    pub seed: u64,
+    /// Episodes of the whole evaluation.
+    pub episodes: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// One actor's share of an evaluation: episodes `first..first + count`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("dail::EvalShare")]
+#[repr(C)]
+pub struct EvalShare {
+    /// The actor that runs them.
+    pub actor_id: u32,
+    /// First episode index.
+    pub first: u32,
+    /// Number of episodes.
+    pub count: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// One finished evaluation episode (actor → learner).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("dail::EvalEpisode")]
+#[repr(C)]
+pub struct EvalEpisode {
+    /// [`LAYOUT_VERSION`] of the sender.
+    pub layout_version: u32,
+    /// The actor that ran it.
+    pub actor_id: u32,
+    /// [`run_tag`] of the run.
+    pub run_tag: u64,
+    /// [`EvalRequest::learner_epoch`] of the request.
+    pub learner_epoch: u32,
+    /// Episode index within the evaluation.
+    pub episode: u32,
+    /// [`EvalRequest::eval_id`] of the request.
+    pub eval_id: u64,
+    /// The episode's return (sum of the env's float64 rewards).
+    pub episode_return: f64,
+    /// The episode's length in steps.
+    pub length: u32,
+    /// 1 if the episode succeeded, 0 if not, [`NO_SUCCESS_FLAG`] for envs without one.
+    pub success: u32,
+}
+
+/// [`EvalEpisode::success`] of an env that reports no success flag.
+pub const NO_SUCCESS_FLAG: u32 = 2;
 
 /// Actor liveness and progress, sent every `transport.heartbeat_ms`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -109,6 +239,8 @@ pub enum ActorState {
     Waiting = 2,
     /// Shutting down.
     Leaving = 3,
+    /// Running evaluation episodes for the learner.
+    Evaluating = 4,
 }
 
 impl ActorState {
@@ -119,6 +251,7 @@ impl ActorState {
             1 => Some(Self::Collecting),
             2 => Some(Self::Waiting),
             3 => Some(Self::Leaving),
+            4 => Some(Self::Evaluating),
             _ => None,
         }
     }
@@ -130,12 +263,16 @@ pub mod to_learner {
     pub const FRAGMENT: usize = 1;
     /// A heartbeat was published.
     pub const HEARTBEAT: usize = 2;
+    /// An evaluation episode's result was published.
+    pub const EVAL_RESULT: usize = 3;
 }
 
 /// Event ids on the learner → actors event service.
 pub mod to_actors {
     /// New weights were published.
     pub const WEIGHTS: usize = 1;
+    /// An evaluation request was published.
+    pub const EVAL_REQUEST: usize = 2;
 }
 
 /// Largest event id used (sizes the event services).

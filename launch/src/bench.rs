@@ -17,9 +17,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use dail_actor::env::{make_env, ENV_IDS};
-use dail_actor::policy_for;
 use dail_common::config::Config;
 use dail_common::normalizer::ObsNormalizer;
+use dail_common::policy::Policy;
 use dail_common::transport::{ActorPorts, Ipc, LearnerPorts, TransportSpec};
 use dail_common::wire::{FragmentHeader, RowLayout, WeightsHeader, LAYOUT_VERSION};
 use rand::{Rng, SeedableRng};
@@ -214,7 +214,7 @@ fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {
     let mut envs: Vec<_> = (0..k).map(|_| make_env(id)).collect::<Result<_, _>>()?;
     let spec = envs[0].spec().clone();
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-    let policy = policy_for(&cfg, &spec, &mut rng);
+    let policy = Policy::for_run(&cfg, &spec, &mut rng);
     let norm = ObsNormalizer::identity(spec.obs_dim);
     let od = spec.obs_dim;
     let ad = spec.action_space.dim();

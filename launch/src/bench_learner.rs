@@ -13,9 +13,9 @@ use std::time::Instant;
 
 use anyhow::Result;
 use dail_actor::env::{env_spec, ActionSpace, EnvSpec};
-use dail_actor::policy_for;
 use dail_common::config::Config;
 use dail_common::normalizer::ObsNormalizer;
+use dail_common::policy::Policy;
 use dail_learner::algo::domain;
 use dail_learner::dail_gan::{DailGan, Transitions};
 use dail_learner::rollout::{Batch, Segment};
@@ -103,7 +103,7 @@ fn time_per_call(secs: f64, mut f: impl FnMut()) -> f64 {
 
 fn policy_act(cfg: &Config, spec: &EnvSpec, batch: usize, secs: f64) -> (f64, f64) {
     let mut rng = StdRng::seed_from_u64(2);
-    let policy = policy_for(cfg, spec, &mut rng);
+    let policy = Policy::for_run(cfg, spec, &mut rng);
     let (obs, _, _) = synthetic_rows(spec, batch, &mut rng);
     let mut act = vec![0.0f32; batch * spec.action_space.dim()];
     let mut logp = vec![0.0f32; batch];
@@ -149,7 +149,7 @@ fn gan_train(
 fn trpo_update(cfg: &Config, spec: &EnvSpec, secs: f64) -> (f64, usize) {
     let mut rng = StdRng::seed_from_u64(4);
     let n = cfg.trpo.batch_steps;
-    let policy = policy_for(cfg, spec, &mut rng);
+    let policy = Policy::for_run(cfg, spec, &mut rng);
     let od = spec.obs_dim;
     let ad = spec.action_space.dim();
     let value = value_net(cfg, od, &mut rng);

@@ -14,7 +14,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use dail_actor::env::env_spec;
 use dail_common::config::Config;
 use dail_common::demos::{DemoExpectation, Demos};
-use dail_learner::learner::final_eval_seed;
+use dail_common::seeding::final_eval_seed;
 use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, METRICS_FILE, SUMMARY_FILE};
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -6,9 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use dail_actor::env::env_spec;
 use dail_actor::env::replay::{parse_actions, parse_state, replay as replay_env};
-use dail_actor::eval::evaluate;
+use dail_actor::eval::{evaluate, evaluate_adapted};
 use dail_actor::expert::{collect, collect_dapg, door_human};
-use dail_actor::policy_for;
 use dail_actor::worker::ActorWorker;
 use dail_common::config::{default_demo_path, is_adroit, Config, DOOR_ENV};
 use dail_common::dapg::{
@@ -16,9 +15,10 @@ use dail_common::dapg::{
 };
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
+use dail_common::seeding::final_eval_seed;
 use dail_common::transport::Ipc;
 use dail_learner::gama_pa::{self, GamaPaModel};
-use dail_learner::learner::{evaluate_gama_pa, final_eval_seed, Learner};
+use dail_learner::learner::Learner;
 use dail_learner::run_files::{
     read_json, SavedPolicy, Summary, CONFIG_FILE, POLICY_FILE, SUMMARY_FILE,
 };
@@ -103,7 +103,7 @@ pub fn load_policy(dir: &Path) -> Result<(Config, Policy, ObsNormalizer, u64)> {
     let saved: SavedPolicy = read_json(&path)?;
     let spec = env_spec(cfg.env_id())?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-    let mut policy = policy_for(&cfg, &spec, &mut rng);
+    let mut policy = Policy::for_run(&cfg, &spec, &mut rng);
     policy
         .set_params(&saved.params)
         .with_context(|| format!("{}: policy does not match the config", path.display()))?;
@@ -137,8 +137,11 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     let (cfg, r, version) = if run_algo(&a.run)? == "gama-pa" {
         let cfg = Config::load(&a.run.join(CONFIG_FILE), "cartpole")?;
         let model: GamaPaModel = read_json(&a.run.join(gama_pa::MODEL_FILE))?;
-        let r = evaluate_gama_pa(
-            &model,
+        let policy = model
+            .policy()
+            .with_context(|| format!("{}", a.run.join(gama_pa::MODEL_FILE).display()))?;
+        let r = evaluate_adapted(
+            &policy,
             cfg.env_id(),
             &dail_actor::learner_domain(&cfg),
             a.episodes,

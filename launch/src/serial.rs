@@ -119,8 +119,10 @@ pub fn run(
         if u != before {
             progress.poll();
         }
-        if u != before && every > 0 && u.is_multiple_of(every) {
+        let ckpt = dir.join(CHECKPOINT_DIR).join(checkpoint::file_name(u));
+        if u != before && every > 0 && u.is_multiple_of(every) && ckpt.exists() {
             // The learner just wrote checkpoint `u`; the actors have not yet taken its weights.
+            // (GAMA-PA's exploration updates write none: they are not checkpointed.)
             save_actors(dir, u, &actors)?;
         }
         // Nobody can make progress: a bug, not a state to spin in.

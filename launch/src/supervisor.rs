@@ -402,7 +402,29 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
                 }
             ));
             std::thread::sleep(wait);
-            learner = start_learner(dir, has_ckpt, &interrupted, None, quiet)?;
+            // A restart killed while it starts (a signal, not an error of its own) is one more
+            // death to restart from; an error at start-up is final.
+            learner = loop {
+                match start_learner(dir, has_ckpt, &interrupted, None, quiet) {
+                    Ok(l) => break l,
+                    Err(e)
+                        if e.downcast_ref::<KilledAtStartUp>().is_some()
+                            && learner_restarts < sup.learner_restarts =>
+                    {
+                        learner_restarts += 1;
+                        let wait = backoff(sup.backoff_ms, learner_restarts);
+                        eprint(&format!(
+                            "dail: {e}; restart {learner_restarts}/{} in {wait:?}",
+                            sup.learner_restarts
+                        ));
+                        std::thread::sleep(wait);
+                    }
+                    Err(e) => {
+                        stop_all(&mut actors);
+                        return Err(e);
+                    }
+                }
+            };
             continue;
         }
         if let Some(n) = read_scale_request(dir)? {
@@ -520,8 +542,21 @@ fn stop_all(children: &mut [ChildProc]) {
     }
 }
 
+/// A learner killed by a signal before it was ready (not a failure of its own).
+#[derive(Debug)]
+struct KilledAtStartUp(std::process::ExitStatus);
+
+impl std::fmt::Display for KilledAtStartUp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "learner killed ({}) during start-up", self.0)
+    }
+}
+
+impl std::error::Error for KilledAtStartUp {}
+
 /// Starts the learner and waits until its services exist (start-up failures are final: a
-/// learner that cannot start will not start on a retry either).
+/// learner that cannot start will not start on a retry either; a learner killed by a signal
+/// meanwhile is [`KilledAtStartUp`], which a restart may retry).
 fn start_learner(
     dir: &Path,
     resume: bool,
@@ -540,6 +575,9 @@ fn start_learner(
     while !dir.join(READY_FILE).exists() {
         if let Some(status) = learner.try_wait()? {
             learner.join();
+            if std::os::unix::process::ExitStatusExt::signal(&status).is_some() {
+                return Err(KilledAtStartUp(status).into());
+            }
             bail!(
                 "learner exited ({status}) during start-up: {}",
                 learner.error_line()

@@ -16,10 +16,10 @@
 
 use std::path::Path;
 
-use dail_actor::env::{ActionSpace, EnvSpec};
 use dail_common::config::{env_short_name, Config, DomainConfig};
 use dail_common::dail_gan_config::TerminalReward;
 use dail_common::demos::{DemoError, DemoExpectation, Demos};
+use dail_common::env_spec::{ActionSpace, EnvSpec};
 use rand::Rng;
 use serde_json::{json, Map, Value};
 
@@ -274,10 +274,10 @@ mod tests {
     use super::*;
     use crate::rollout::Segment;
     use crate::trpo::Trpo;
-    use dail_actor::env::env_spec;
-    use dail_actor::policy_for;
+    use dail_common::env_spec::env_spec;
     use dail_common::nn::Mlp;
     use dail_common::normalizer::ObsNormalizer;
+    use dail_common::policy::Policy;
     use rand::SeedableRng;
 
     fn repo_demo(name: &str) -> String {
@@ -321,7 +321,7 @@ mod tests {
         );
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         let mut algo = Algo::new(&cfg, &e, &l, &mut rng).unwrap();
-        let policy = policy_for(&cfg, &l, &mut rng);
+        let policy = Policy::for_run(&cfg, &l, &mut rng);
         let value = Mlp::new(&[4, 64, 64, 1], cfg.policy.activation, 1.0, &mut rng);
         let mut trpo = Trpo::new(policy, value, cfg.trpo.clone());
         let b = batch(garbage);

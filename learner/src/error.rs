@@ -6,9 +6,6 @@ pub enum LearnerError {
     /// Configuration, transport or wire problems.
     #[error(transparent)]
     Common(#[from] dail_common::CommonError),
-    /// Environment specs or evaluation failed.
-    #[error(transparent)]
-    Actor(#[from] dail_actor::ActorError),
     /// A run file could not be read or written.
     #[error("{path}: {msg}")]
     Io {

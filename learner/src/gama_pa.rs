@@ -23,13 +23,15 @@
 //!    units, or cross-entropy for discrete actions). Gradients run by hand through D, φ, P̂_x,
 //!    ψ, π_y and φ again (reverse mode of each [`Mlp`]; π_y and P̂_x stay frozen).
 //! 5. **Adaptation (zero-shot)**: deploy `a_x = ψ(π_y(φ(z_x)))` — argmax for discrete learner
-//!    actions, `mid + half·tanh` onto the action box for continuous ones ([`GamaPaPolicy`]).
+//!    actions, `mid + half·tanh` onto the action box for continuous ones (`dail_common::adapted_policy`, where actors
+//!    evaluate it).
 //!
 //! Actions as vectors: a discrete expert action enters ψ and D as π_y's softmax probabilities
 //! (also on the real side, so D cannot tell the sides apart by one-hot rows); a discrete learner
 //! action enters P̂_x as a one-hot row (data) or ψ's softmax (fake); a continuous learner action
 //! is rescaled to [−1, 1].
 
+use dail_common::adapted_policy::{self, AdaptedModel, AdaptedPolicy, SavedAction, SavedNet};
 use dail_common::config::{BcConfig, PolicyConfig};
 use dail_common::gama_pa_config::GamaPaConfig;
 use dail_common::nn::{Activation, Adam, Mlp, NnError};
@@ -39,7 +41,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::DemoRows;
-use crate::dail_gan::{argmax, sigmoid, softmax_in_place, softplus, ActionKind, DomainDims};
+use crate::dail_gan::{sigmoid, softmax_in_place, softplus, ActionKind, DomainDims};
 use crate::error::LearnerError;
 use crate::rollout::Batch;
 
@@ -48,45 +50,6 @@ pub const HIDDEN: Activation = Activation::Tanh;
 
 /// Name of the deployable model in a run directory.
 pub const MODEL_FILE: &str = "gama_pa.json";
-
-/// A network by its sizes, hidden activation and flat parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SavedNet {
-    /// Layer widths, input first.
-    pub sizes: Vec<usize>,
-    /// Hidden activation.
-    pub activation: Activation,
-    /// Flat parameters (see `dail_common::nn`).
-    pub params: Vec<f32>,
-}
-
-impl SavedNet {
-    fn of(m: &Mlp) -> Self {
-        Self {
-            sizes: m.sizes().to_vec(),
-            activation: m.activation(),
-            params: m.params(),
-        }
-    }
-
-    fn build(&self) -> Result<Mlp, NnError> {
-        Mlp::from_params(&self.sizes, self.activation, &self.params)
-    }
-}
-
-/// The learner domain's action space in a saved model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum SavedAction {
-    /// `n` discrete actions.
-    Discrete(usize),
-    /// A box with these bounds.
-    Continuous {
-        /// Lower bounds.
-        low: Vec<f32>,
-        /// Upper bounds.
-        high: Vec<f32>,
-    },
-}
 
 /// Everything the adapted policy `ψ ∘ π_y ∘ φ` needs, as `gama_pa.json` stores it, plus what the
 /// training measured.
@@ -140,71 +103,31 @@ pub struct GamaPaStats {
     pub fit_seconds: f64,
 }
 
-/// The adapted policy, ready to act.
-pub struct GamaPaPolicy {
-    norm: ObsNormalizer,
-    phi: Mlp,
-    pi: Mlp,
-    pi_head: ActionHead,
-    psi: Mlp,
-    learner: ActionKind,
-}
-
 impl GamaPaModel {
-    /// Builds the policy.
-    pub fn policy(&self) -> Result<GamaPaPolicy, NnError> {
-        Ok(GamaPaPolicy {
-            norm: self.learner_norm.clone(),
-            phi: self.state_map.build()?,
-            pi: self.expert_policy.build()?,
-            pi_head: self.expert_head.clone(),
-            psi: self.action_map.build()?,
-            learner: match &self.learner_action {
-                SavedAction::Discrete(n) => ActionKind::Discrete(*n),
-                SavedAction::Continuous { low, high } => ActionKind::Continuous {
-                    dim: low.len(),
-                    low: low.clone(),
-                    high: high.clone(),
-                },
-            },
-        })
-    }
-}
-
-impl GamaPaPolicy {
-    /// Writes the action for one raw learner-domain observation (a discrete action as its
-    /// index).
-    pub fn act(&self, obs: &[f32], action: &mut [f32]) {
-        let mut z = vec![0.0; obs.len()];
-        self.norm.apply(obs, &mut z);
-        let h = self.phi.forward(&z, 1);
-        let u = expert_action_vector(&self.pi_head, self.pi.forward(&h, 1));
-        let r = self.psi.forward(&u, 1);
-        match &self.learner {
-            ActionKind::Discrete(_) => action[0] = argmax(&r) as f32,
-            kind @ ActionKind::Continuous { .. } => {
-                for (j, a) in action.iter_mut().enumerate() {
-                    *a = decode_continuous(kind, j, r[j].tanh(), r[j]);
-                }
-            }
+    /// The deployable part: what `ψ ∘ π_y ∘ φ` needs to act (the form actors evaluate).
+    pub fn adapted(&self) -> AdaptedModel {
+        AdaptedModel {
+            learner_norm: self.learner_norm.clone(),
+            state_map: self.state_map.clone(),
+            expert_policy: self.expert_policy.clone(),
+            expert_head: self.expert_head.clone(),
+            action_map: self.action_map.clone(),
+            learner_action: self.learner_action.clone(),
         }
+    }
+
+    /// Builds the adapted policy.
+    pub fn policy(&self) -> Result<AdaptedPolicy, NnError> {
+        self.adapted().policy()
     }
 }
 
 /// `(mid, half)` of dimension `j` of a bounded continuous action space.
 fn mid_half(kind: &ActionKind, j: usize) -> Option<(f32, f32)> {
     match kind {
-        ActionKind::Continuous { low, high, .. } => {
-            let (l, h) = (*low.get(j)?, *high.get(j)?);
-            (l.is_finite() && h.is_finite() && h > l).then(|| ((l + h) / 2.0, (h - l) / 2.0))
-        }
+        ActionKind::Continuous { low, high, .. } => adapted_policy::mid_half(low, high, j),
         ActionKind::Discrete(_) => None,
     }
-}
-
-/// A continuous action from its [−1, 1] value `v` (or the raw value on an unbounded axis).
-fn decode_continuous(kind: &ActionKind, j: usize, v: f32, raw: f32) -> f32 {
-    mid_half(kind, j).map_or(raw, |(m, h)| m + h * v)
 }
 
 /// Learner-domain actions as rows of the dynamics model's action input: one-hot, or rescaled

@@ -1,6 +1,13 @@
 //! The learner: receives fragments, keeps only those of the current policy version, updates
 //! the policy when every live actor has delivered its quota, and broadcasts the new weights.
 //!
+//! Evaluation is the actors' work: the learner asks for the episodes of a policy version
+//! (`EvalRequest`, split over the live actors; a dead actor's share is reassigned), collects
+//! one outcome per episode and summarises them in episode order, so the numbers do not depend
+//! on how many actors ran them. A periodic evaluation runs while the actors collect the next
+//! batch; the next update waits for it (its result may stop the run). The final evaluation
+//! runs before the actors are told to stop.
+//!
 //! Like the actor it is a state machine ([`Learner::poll`]) so that the same code runs as its
 //! own process ([`Learner::run`]) or interleaved with actors in one thread.
 
@@ -11,16 +18,20 @@ use std::path::{Path, PathBuf};
 pub const CHECKPOINT_DIR: &str = "checkpoints";
 use std::time::{Duration, Instant};
 
-use dail_actor::env::{env_spec, EnvSpec};
-use dail_actor::eval::{evaluate, evaluate_parallel, evaluate_random, EvalResult};
-use dail_actor::seeding::{mix, stream};
-use dail_actor::{learner_domain, policy_for, transport_spec};
 use dail_common::config::Config;
+use dail_common::env_spec::{env_spec, EnvSpec};
+use dail_common::eval_result::{EpisodeOutcome, EvalResult};
 use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
-use dail_common::transport::LearnerPorts;
-use dail_common::wire::{run_tag, ActorState, FragmentHeader, WeightsHeader, LAYOUT_VERSION};
+use dail_common::policy::Policy;
+use dail_common::seeding::{final_eval_seed, mix, stream};
+use dail_common::transport::{LearnerPorts, TransportSpec};
+use dail_common::wire::{
+    run_tag, ActorState, EvalDomain, EvalEpisode, EvalRequest, EvalShare, FragmentHeader,
+    PolicyForm, WeightsHeader, LAYOUT_VERSION, NO_SUCCESS_FLAG,
+};
 use iceoryx2::prelude::Service;
 use rand::rngs::StdRng;
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::algo::{Algo, DemoRows};
@@ -80,6 +91,56 @@ struct Counters {
     skipped_updates: u64,
 }
 
+/// Why the learner asked for an evaluation, and what waits for its result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum EvalPurpose {
+    /// The periodic evaluation after an update; `record` is that update's metrics record,
+    /// written once the evaluation's fields are in.
+    Periodic {
+        /// The update's `metrics.jsonl` record, without its `charts/eval_*` fields.
+        record: serde_json::Value,
+    },
+    /// The confirmation of a periodic evaluation that met `run.target_return`: fresh
+    /// episodes, so a lucky handful never ends a run.
+    Confirm {
+        /// As for `Periodic`.
+        record: serde_json::Value,
+        /// The periodic evaluation being confirmed (its numbers go into the record).
+        first: EvalResult,
+    },
+    /// The final evaluation of the run.
+    Final,
+}
+
+/// An evaluation the learner asked the actors for, and what came back so far.
+struct PendingEval {
+    id: u64,
+    purpose: EvalPurpose,
+    form: PolicyForm,
+    version: u64,
+    seed: u64,
+    outcomes: Vec<Option<EpisodeOutcome>>,
+    /// Episodes handed to each actor and not yet reported.
+    assigned: BTreeMap<u32, Vec<u32>>,
+    /// Episodes no live actor has been asked for (none alive yet, or their actor died).
+    unassigned: Vec<u32>,
+    started: Instant,
+}
+
+impl PendingEval {
+    fn done(&self) -> bool {
+        self.outcomes.iter().all(Option::is_some)
+    }
+}
+
+/// What a checkpoint remembers of an evaluation in flight: it is asked for again on resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct SavedEval {
+    purpose: EvalPurpose,
+    episodes: usize,
+    seed: u64,
+}
+
 /// The learner of one run.
 pub struct Learner<S: Service> {
     cfg: Config,
@@ -107,16 +168,27 @@ pub struct Learner<S: Service> {
     steps_at_last_update: u64,
     wall_offset: f64,
     epoch: u32,
+    /// The evaluation in flight, if any.
+    eval: Option<PendingEval>,
+    /// An evaluation to ask for once the current weights are published.
+    eval_to_start: Option<SavedEval>,
+    next_eval_id: u64,
+    /// Training is over; the final evaluation is running or done.
+    stopping: bool,
+    /// The final evaluation's result and its wall time.
+    final_eval: Option<(EvalResult, f64)>,
+    /// The highest version whose weights were published in this incarnation.
+    published: Option<u64>,
 }
 
 impl<S: Service> Learner<S> {
     /// Builds networks from the config's seed, opens the services and publishes version 0.
     pub fn new(cfg: Config, run_dir: &Path, run_id: &str) -> Result<Self, LearnerError> {
-        let spec = env_spec(cfg.env_id()).map_err(dail_actor::ActorError::from)?;
-        let expert_spec = env_spec(cfg.expert_env_id()).map_err(dail_actor::ActorError::from)?;
-        let tspec = transport_spec(&cfg, run_id)?;
+        let spec = env_spec(cfg.env_id()).map_err(dail_common::CommonError::from)?;
+        let expert_spec = env_spec(cfg.expert_env_id()).map_err(dail_common::CommonError::from)?;
+        let tspec = TransportSpec::for_run(&cfg, run_id)?;
         let mut init = stream(cfg.seed, u64::MAX - 1, 0, 0);
-        let policy = policy_for(&cfg, &spec, &mut init);
+        let policy = Policy::for_run(&cfg, &spec, &mut init);
         let value = crate::trpo::value_net(&cfg, spec.obs_dim, &mut init);
         let weights_len = policy.num_params() + 2 * spec.obs_dim;
         let ports = LearnerPorts::<S>::new(&tspec, weights_len)?;
@@ -195,6 +267,12 @@ impl<S: Service> Learner<S> {
             steps_at_last_update: 0,
             wall_offset: 0.0,
             epoch: rand::random::<u32>() | 1,
+            eval: None,
+            eval_to_start: None,
+            next_eval_id: 1,
+            stopping: false,
+            final_eval: None,
+            published: None,
             cfg,
         };
         l.publish(false)?;
@@ -226,6 +304,10 @@ impl<S: Service> Learner<S> {
     }
 
     fn steps_per_env(&self) -> u32 {
+        // Nothing to collect once training is over, or for an offline algorithm.
+        if self.stopping || self.algo.is_offline() {
+            return 0;
+        }
         // Before all configured actors joined, plan for all of them; after, for those alive
         // (actors may join or leave while a run trains: `dail scale`).
         let live = if self.joined {
@@ -254,6 +336,8 @@ impl<S: Service> Learner<S> {
             steps_per_env: self.steps_per_env(),
             live_actors: self.live_actors() as u32,
             learner_epoch: self.epoch,
+            policy_form: PolicyForm::Policy as u32,
+            obs_clip: self.norm.clip,
             reserved: 0,
         };
         let params = self.trpo.policy.params();
@@ -262,7 +346,251 @@ impl<S: Service> Learner<S> {
             p[..n].copy_from_slice(&params);
             norm.write_to(&mut p[n..]);
         })?;
+        self.published = Some(self.version);
         Ok(())
+    }
+
+    /// Publishes GAMA-PA's adapted policy under the next version number (evaluation only: no
+    /// quota).
+    fn publish_adapted(&mut self, flat: &[f32]) -> Result<(), LearnerError> {
+        self.version += 1;
+        let header = WeightsHeader {
+            layout_version: LAYOUT_VERSION,
+            shutdown: 0,
+            run_tag: self.run_tag,
+            policy_version: self.version,
+            n_params: flat.len() as u32,
+            obs_dim: self.spec.obs_dim as u32,
+            steps_per_env: 0,
+            live_actors: self.live_actors() as u32,
+            learner_epoch: self.epoch,
+            policy_form: PolicyForm::Adapted as u32,
+            obs_clip: self.norm.clip,
+            reserved: 0,
+        };
+        self.ports
+            .publish_weights(header, flat.len(), |p| p.copy_from_slice(flat))?;
+        self.published = Some(self.version);
+        Ok(())
+    }
+
+    /// Asks the actors for `episodes` evaluation episodes of the current weights (or of
+    /// `form`'s policy) with seed base `seed`.
+    fn start_eval(
+        &mut self,
+        purpose: EvalPurpose,
+        form: PolicyForm,
+        episodes: usize,
+        seed: u64,
+    ) -> Result<(), LearnerError> {
+        let id = self.next_eval_id;
+        self.next_eval_id += 1;
+        self.eval = Some(PendingEval {
+            id,
+            purpose,
+            form,
+            version: self.version,
+            seed,
+            outcomes: vec![None; episodes],
+            assigned: BTreeMap::new(),
+            unassigned: (0..episodes as u32).collect(),
+            started: Instant::now(),
+        });
+        self.assign_eval_episodes()
+    }
+
+    /// Splits the evaluation's unassigned episodes over the live actors (contiguous runs, in
+    /// actor-id order) and sends them the request.
+    fn assign_eval_episodes(&mut self) -> Result<(), LearnerError> {
+        let Some(ev) = self.eval.as_mut() else {
+            return Ok(());
+        };
+        if ev.unassigned.is_empty() || self.actors.is_empty() {
+            return Ok(());
+        }
+        let ids: Vec<u32> = self.actors.keys().copied().collect();
+        let todo = std::mem::take(&mut ev.unassigned);
+        let per = todo.len().div_ceil(ids.len());
+        let mut shares = vec![];
+        for (chunk, &actor) in todo.chunks(per).zip(&ids) {
+            ev.assigned
+                .entry(actor)
+                .or_default()
+                .extend_from_slice(chunk);
+            // One share per run of consecutive episodes.
+            let mut start = 0;
+            for i in 1..=chunk.len() {
+                if i == chunk.len() || chunk[i] != chunk[i - 1] + 1 {
+                    shares.push(EvalShare {
+                        actor_id: actor,
+                        first: chunk[start],
+                        count: (i - start) as u32,
+                        reserved: 0,
+                    });
+                    start = i;
+                }
+            }
+        }
+        let header = EvalRequest {
+            layout_version: LAYOUT_VERSION,
+            policy_form: ev.form as u32,
+            run_tag: self.run_tag,
+            learner_epoch: self.epoch,
+            domain: EvalDomain::Learner as u32,
+            eval_id: ev.id,
+            policy_version: ev.version,
+            seed: ev.seed,
+            episodes: ev.outcomes.len() as u32,
+            reserved: 0,
+        };
+        self.ports.request_eval(header, &shares)?;
+        Ok(())
+    }
+
+    /// An actor is gone: its unreported evaluation episodes go back to be reassigned.
+    fn release_eval_episodes(&mut self, actor: u32) {
+        if let Some(ev) = self.eval.as_mut() {
+            if let Some(left) = ev.assigned.remove(&actor) {
+                if !left.is_empty() {
+                    tracing::info!(
+                        actor,
+                        episodes = left.len(),
+                        "reassigning the evaluation episodes of a departed actor"
+                    );
+                }
+                ev.unassigned.extend(left);
+                ev.unassigned.sort_unstable();
+            }
+        }
+    }
+
+    /// Takes one reported episode into the pending evaluation.
+    fn take_eval_episode(&mut self, r: &EvalEpisode) {
+        let Some(ev) = self.eval.as_mut() else {
+            return;
+        };
+        let ok = r.layout_version == LAYOUT_VERSION
+            && r.run_tag == self.run_tag
+            && r.learner_epoch == self.epoch
+            && r.eval_id == ev.id;
+        let Some(slot) = ev.outcomes.get_mut(r.episode as usize).filter(|_| ok) else {
+            return;
+        };
+        if slot.is_none() {
+            *slot = Some(EpisodeOutcome {
+                episode_return: r.episode_return,
+                length: r.length as usize,
+                success: (r.success != NO_SUCCESS_FLAG).then_some(r.success == 1),
+            });
+        }
+        for left in ev.assigned.values_mut() {
+            left.retain(|&e| e != r.episode);
+        }
+        ev.unassigned.retain(|&e| e != r.episode);
+    }
+
+    /// Acts on a finished evaluation: completes the update's record (and the stop rule), or
+    /// keeps the final result.
+    fn eval_done(&mut self, ev: PendingEval) -> Result<(), LearnerError> {
+        let outcomes: Vec<EpisodeOutcome> = ev.outcomes.into_iter().flatten().collect();
+        let r = EvalResult::from_outcomes(&outcomes);
+        let secs = ev.started.elapsed().as_secs_f64();
+        tracing::debug!(
+            episodes = r.episodes,
+            mean = r.mean,
+            "evaluation {} done in {secs:.2} s",
+            ev.id
+        );
+        let target = self.cfg.run.target_return;
+        let (record, first) = match ev.purpose {
+            EvalPurpose::Final => {
+                self.final_eval = Some((r, secs));
+                return Ok(());
+            }
+            EvalPurpose::Periodic { record } => {
+                let met = target.is_some_and(|t| r.mean >= t);
+                if met && self.cfg.run.final_eval_episodes > r.episodes {
+                    // Confirmed on fresh episodes before training stops.
+                    let episodes = self.cfg.run.final_eval_episodes;
+                    let seed = mix(!self.counters.updates);
+                    let purpose = EvalPurpose::Confirm { record, first: r };
+                    return self.start_eval(purpose, PolicyForm::Policy, episodes, seed);
+                }
+                if met {
+                    self.mark_reached();
+                }
+                (record, r)
+            }
+            EvalPurpose::Confirm { record, first } => {
+                if target.is_some_and(|t| r.mean >= t) {
+                    self.mark_reached();
+                }
+                (record, first)
+            }
+        };
+        self.last_eval = Some(first.mean);
+        let mut rec = record;
+        rec["charts/eval_return"] = json!(first.mean);
+        rec["charts/eval_return_std"] = json!(first.std);
+        if let Some(sr) = first.success_rate {
+            rec["charts/eval_success_rate"] = json!(sr);
+        }
+        rec["perf/eval_s"] = json!(secs);
+        self.metrics.write(&rec)?;
+        if self.should_stop() {
+            self.begin_final()?;
+        }
+        Ok(())
+    }
+
+    fn mark_reached(&mut self) {
+        if self.reached.is_none() {
+            self.reached = Some((
+                self.counters.env_steps_trained,
+                self.start.elapsed().as_secs_f64() + self.wall_offset,
+            ));
+        }
+    }
+
+    /// Training is over: asks for the final evaluation of what the run learned (GAMA-PA's
+    /// alignment runs first: its adapted policy is what gets evaluated).
+    fn begin_final(&mut self) -> Result<(), LearnerError> {
+        self.stopping = true;
+        let episodes = self.cfg.run.final_eval_episodes;
+        let seed = final_eval_seed(self.cfg.seed);
+        let form = match &mut self.algo {
+            Algo::Random => PolicyForm::Random,
+            Algo::GamaPa(g) => {
+                let mut rng = stream(self.cfg.seed, u64::MAX - 1, 3, 0);
+                let model = g.fit(&mut rng)?;
+                let st = &model.stats;
+                tracing::info!(
+                    "gama-pa: dynamics loss {:.4} -> {:.4} on {} rows; D(real) {:.3}, D(fake) {:.3}; \
+                     reconstruction {:.4} -> {:.4}; {:.1} s",
+                    st.dynamics_loss_first,
+                    st.dynamics_loss_last,
+                    st.dynamics_rows,
+                    st.d_real,
+                    st.d_fake,
+                    st.reconstruction_loss_first,
+                    st.reconstruction_loss,
+                    st.fit_seconds
+                );
+                let flat = model.adapted().to_flat();
+                // The actors waited while the alignment ran: their silence was not death.
+                let now = Instant::now();
+                self.actors.values_mut().for_each(|a| a.last_seen = now);
+                self.publish_adapted(&flat)?;
+                PolicyForm::Adapted
+            }
+            _ => {
+                if self.published != Some(self.version) {
+                    self.publish(false)?;
+                }
+                PolicyForm::Policy
+            }
+        };
+        self.start_eval(EvalPurpose::Final, form, episodes, seed)
     }
 
     /// Receives what arrived, and updates when the batch is complete.
@@ -290,6 +618,7 @@ impl<S: Service> Learner<S> {
         for id in leaving {
             if self.actors.remove(&id).is_some() {
                 tracing::info!(actor = id, "actor left");
+                self.release_eval_episodes(id);
             }
         }
         let timeout = Duration::from_millis(self.cfg.transport.heartbeat_timeout_ms);
@@ -302,6 +631,7 @@ impl<S: Service> Learner<S> {
         for id in dead {
             tracing::warn!(actor = id, "actor silent for {timeout:?}: treated as dead");
             self.actors.remove(&id);
+            self.release_eval_episodes(id);
             self.ports.services().cleanup_dead_nodes();
         }
 
@@ -378,7 +708,23 @@ impl<S: Service> Learner<S> {
                 });
             }
         }
-        if self.algo.is_offline() {
+        // Evaluation results; a finished evaluation may complete an update or end the run.
+        let mut results = vec![];
+        self.ports.drain_eval_results(|r| results.push(*r))?;
+        progressed |= !results.is_empty();
+        for r in &results {
+            self.take_eval_episode(r);
+        }
+        self.assign_eval_episodes()?;
+        if self.eval.as_ref().is_some_and(PendingEval::done) {
+            let ev = self.eval.take().expect("checked above");
+            self.eval_done(ev)?;
+            progressed = true;
+        }
+        if self.algo.is_offline() && !self.stopping {
+            self.begin_final()?;
+        }
+        if self.final_eval.is_some() {
             return Ok(LearnerPoll::Finished);
         }
         if self.actors.is_empty() {
@@ -392,7 +738,9 @@ impl<S: Service> Learner<S> {
             self.no_actor_since = None;
         }
 
-        let complete = !self.batch.is_empty()
+        let complete = !self.stopping
+            && self.eval.is_none()
+            && !self.batch.is_empty()
             && !self.actors.is_empty()
             && self
                 .actors
@@ -406,10 +754,20 @@ impl<S: Service> Learner<S> {
             });
         }
         self.update()?;
-        if self.should_stop() {
-            return Ok(LearnerPoll::Finished);
+        if let Some(SavedEval {
+            purpose,
+            episodes,
+            seed,
+        }) = self.eval_to_start.take()
+        {
+            // The next batch is collected while the actors evaluate these weights.
+            self.publish(false)?;
+            self.start_eval(purpose, PolicyForm::Policy, episodes, seed)?;
+        } else if self.should_stop() {
+            self.begin_final()?;
+        } else {
+            self.publish(false)?;
         }
-        self.publish(false)?;
         Ok(LearnerPoll::Progress)
     }
 
@@ -473,34 +831,12 @@ impl<S: Service> Learner<S> {
                     / self.batch.episodes.len() as f64,
             )
         };
-        let mut eval = None;
-        if self.cfg.run.eval_every_steps > 0 && self.counters.env_steps_trained >= self.next_eval_at
-        {
+        let eval_due = self.cfg.run.eval_every_steps > 0
+            && self.counters.env_steps_trained >= self.next_eval_at;
+        if eval_due {
             while self.next_eval_at <= self.counters.env_steps_trained {
                 self.next_eval_at += self.cfg.run.eval_every_steps;
             }
-            let r = self.evaluate(self.cfg.run.eval_episodes, mix(self.counters.updates))?;
-            if let Some(target) = self.cfg.run.target_return {
-                // A short evaluation that passes is confirmed on `final_eval_episodes` fresh
-                // episodes before training stops, so a lucky handful never ends a run.
-                let confirmed = r.mean >= target
-                    && (self.cfg.run.final_eval_episodes <= r.episodes
-                        || self
-                            .evaluate(
-                                self.cfg.run.final_eval_episodes,
-                                mix(!self.counters.updates),
-                            )?
-                            .mean
-                            >= target);
-                if confirmed && self.reached.is_none() {
-                    self.reached = Some((
-                        self.counters.env_steps_trained,
-                        self.start.elapsed().as_secs_f64() + self.wall_offset,
-                    ));
-                }
-            }
-            self.last_eval = Some(r.mean);
-            eval = Some(r);
         }
         let wall = self.start.elapsed().as_secs_f64() + self.wall_offset;
         let dt = self.last_update_at.elapsed().as_secs_f64().max(1e-9);
@@ -537,26 +873,26 @@ impl<S: Service> Learner<S> {
         for (k, v) in algo_metrics {
             rec[k] = v;
         }
-        if let Some(r) = &eval {
-            rec["charts/eval_return"] = json!(r.mean);
-            rec["charts/eval_return_std"] = json!(r.std);
-            if let Some(sr) = r.success_rate {
-                rec["charts/eval_success_rate"] = json!(sr);
-            }
-        }
-        self.metrics.write(&rec)?;
         // The user-facing progress (bar or periodic lines) is drawn by `dail train` from
         // metrics.jsonl; this per-update line is for `RUST_LOG=debug`.
         tracing::debug!(
-            "update {:>4} | steps {:>8} | return {:>8} | eval {:>8} | kl {:.4} | {:>7.0} steps/s",
+            "update {:>4} | steps {:>8} | return {:>8} | kl {:.4} | {:>7.0} steps/s",
             self.counters.updates,
             self.counters.env_steps_trained,
             ep_mean.map_or("-".into(), |m| format!("{m:.1}")),
-            eval.as_ref()
-                .map_or("-".into(), |r| format!("{:.1}", r.mean)),
             stats.kl,
             sps
         );
+        if eval_due {
+            // The record is written when the actors' evaluation of the new weights is in.
+            self.eval_to_start = Some(SavedEval {
+                purpose: EvalPurpose::Periodic { record: rec },
+                episodes: self.cfg.run.eval_episodes,
+                seed: mix(self.counters.updates),
+            });
+        } else {
+            self.metrics.write(&rec)?;
+        }
         self.batch.clear();
         for a in self.actors.values_mut() {
             a.done_version = None;
@@ -650,9 +986,24 @@ impl<S: Service> Learner<S> {
                 "next_eval_at": self.next_eval_at,
                 "reached": self.reached,
                 "wall_seconds": self.start.elapsed().as_secs_f64() + self.wall_offset,
+                "pending_eval": self.saved_eval(),
                 "algo_state": algo_meta,
             }),
         }
+    }
+
+    /// The evaluation a checkpoint taken now must ask for again on resume: the one about to
+    /// start, or the periodic one in flight.
+    fn saved_eval(&self) -> Option<SavedEval> {
+        if let Some(e) = &self.eval_to_start {
+            return Some(e.clone());
+        }
+        let ev = self.eval.as_ref()?;
+        (!matches!(ev.purpose, EvalPurpose::Final)).then(|| SavedEval {
+            purpose: ev.purpose.clone(),
+            episodes: ev.outcomes.len(),
+            seed: ev.seed,
+        })
     }
 
     /// Writes a checkpoint now (atomically; keeps the newest `run.keep_checkpoints`).
@@ -690,8 +1041,17 @@ impl<S: Service> Learner<S> {
             "resumed from {}",
             path.display()
         );
-        // Actors of this incarnation start at the restored version.
+        // Actors of this incarnation start at the restored version, and evaluate it first if
+        // the checkpoint was taken with its evaluation pending.
         self.publish(false)?;
+        if let Some(SavedEval {
+            purpose,
+            episodes,
+            seed,
+        }) = self.eval_to_start.take()
+        {
+            self.start_eval(purpose, PolicyForm::Policy, episodes, seed)?;
+        }
         Ok(ckpt.update)
     }
 
@@ -774,32 +1134,11 @@ impl<S: Service> Learner<S> {
         self.reached =
             serde_json::from_value(m["reached"].clone()).map_err(|e| format!("reached: {e}"))?;
         self.wall_offset = m["wall_seconds"].as_f64().unwrap_or(0.0);
+        self.eval_to_start = serde_json::from_value(m["pending_eval"].clone())
+            .map_err(|e| format!("pending_eval: {e}"))?;
         self.batch.clear();
         self.steps_at_last_update = self.counters.env_steps;
         Ok(())
-    }
-
-    /// Deterministic evaluation of the current policy with the current normaliser (uniform
-    /// random actions for `--algo random`).
-    pub fn evaluate(&self, episodes: usize, seed: u64) -> Result<EvalResult, LearnerError> {
-        let domain = learner_domain(&self.cfg);
-        if let Algo::Random = self.algo {
-            return Ok(evaluate_random(self.cfg.env_id(), &domain, episodes, seed)?);
-        }
-        if let Algo::GamaPa(g) = &self.algo {
-            let model = g.model().ok_or_else(|| {
-                LearnerError::Algorithm("gama-pa is evaluated after its alignment only".into())
-            })?;
-            return evaluate_gama_pa(model, self.cfg.env_id(), &domain, episodes, seed);
-        }
-        Ok(evaluate(
-            &self.trpo.policy,
-            &self.norm,
-            self.cfg.env_id(),
-            &domain,
-            episodes,
-            seed,
-        )?)
     }
 
     /// Runs until training ends (or SIGINT/SIGTERM), then finishes the run.
@@ -818,39 +1157,33 @@ impl<S: Service> Learner<S> {
         self.finish()
     }
 
-    /// Tells actors to stop, runs the final evaluation, writes the final policy and summary.
+    /// Tells actors to stop and writes the final policy, the summary (with the final
+    /// evaluation the actors ran) and, for GAMA-PA, its model. Call after
+    /// [`LearnerPoll::Finished`]; a run stopped early (SIGINT) has no final evaluation and
+    /// finishes with an error saying so.
     pub fn finish(mut self) -> Result<Summary, LearnerError> {
         self.publish(true)?;
         if !self.algo.is_offline() {
             self.write_checkpoint()?;
         }
-        if let Algo::GamaPa(g) = &mut self.algo {
-            let mut rng = stream(self.cfg.seed, u64::MAX - 1, 3, 0);
-            let model = g.fit(&mut rng)?;
-            let st = &model.stats;
-            tracing::info!(
-                "gama-pa: dynamics loss {:.4} -> {:.4} on {} rows; D(real) {:.3}, D(fake) {:.3}; \
-                 reconstruction {:.4} -> {:.4}; {:.1} s",
-                st.dynamics_loss_first,
-                st.dynamics_loss_last,
-                st.dynamics_rows,
-                st.d_real,
-                st.d_fake,
-                st.reconstruction_loss_first,
-                st.reconstruction_loss,
-                st.fit_seconds
-            );
-            write_json(&self.run_dir.join(crate::gama_pa::MODEL_FILE), model)?;
+        if let Algo::GamaPa(g) = &self.algo {
+            if let Some(model) = g.model() {
+                write_json(&self.run_dir.join(crate::gama_pa::MODEL_FILE), model)?;
+            }
         }
         // Training time: GAMA-PA's alignment included, the final evaluation not.
-        let wall_seconds = self.start.elapsed().as_secs_f64() + self.wall_offset;
+        let wall_seconds = self.start.elapsed().as_secs_f64() + self.wall_offset
+            - self.final_eval.as_ref().map_or(0.0, |(_, s)| *s);
         write_metrics_csv(&self.run_dir)?;
         let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
         write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
-        let eval = self.evaluate(
-            self.cfg.run.final_eval_episodes,
-            final_eval_seed(self.cfg.seed),
-        )?;
+        let Some((eval, eval_seconds)) = self.final_eval.take() else {
+            return Err(LearnerError::Algorithm(
+                "stopped before the final evaluation: no summary written (resume the run to \
+                 finish it)"
+                    .into(),
+            ));
+        };
         let summary = Summary {
             task: self.cfg.task.clone(),
             algo: self.cfg.algo.clone(),
@@ -871,6 +1204,7 @@ impl<S: Service> Learner<S> {
             rejected_fragments: self.counters.rejected_fragments,
             lost_fragments: self.counters.lost_fragments,
             learner_peak_rss_mib: Some(crate::run_files::peak_rss_mib()),
+            final_eval_seconds: Some(eval_seconds),
         };
         write_json(&self.run_dir.join(SUMMARY_FILE), &summary)?;
         tracing::info!(
@@ -935,27 +1269,6 @@ fn flat(name: &str, data: Vec<f32>) -> Tensor {
     Tensor::new(name, vec![data.len()], data)
 }
 
-/// Deterministic evaluation of GAMA-PA's adapted policy (as [`evaluate`] for a policy).
-pub fn evaluate_gama_pa(
-    model: &crate::gama_pa::GamaPaModel,
-    env_id: &str,
-    domain: &dail_actor::env::AdroitDomain,
-    episodes: usize,
-    seed: u64,
-) -> Result<EvalResult, LearnerError> {
-    let policy = model
-        .policy()
-        .map_err(|e| LearnerError::Algorithm(format!("gama-pa model: {e}")))?;
-    Ok(evaluate_parallel(env_id, domain, episodes, seed, || {
-        |obs: &[f32], action: &mut [f32]| policy.act(obs, action)
-    })?)
-}
-
-/// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.
-pub fn final_eval_seed(seed: u64) -> u64 {
-    mix(seed ^ 0x5EED_E7A1)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -970,7 +1283,7 @@ mod tests {
         let cfg = Config::for_task("cartpole").unwrap();
         let spec = env_spec("CartPole-v1").unwrap();
         let mut rng = StdRng::seed_from_u64(0);
-        let policy = policy_for(&cfg, &spec, &mut rng);
+        let policy = Policy::for_run(&cfg, &spec, &mut rng);
         let value = crate::trpo::value_net(&cfg, 4, &mut rng);
         let trpo = Trpo::new(policy, value, cfg.trpo.clone());
         let mut b = Batch::new(4, 1);
@@ -992,6 +1305,128 @@ mod tests {
             len: rows,
         });
         (trpo, b)
+    }
+
+    /// Fake actors on the in-process transport: they heartbeat and answer evaluation requests
+    /// by hand, so the learner's side of the protocol is checked without any env.
+    struct FakeActor {
+        id: u32,
+        ports: dail_common::transport::ActorPorts<dail_common::transport::InProcess>,
+    }
+
+    impl FakeActor {
+        fn new(spec: &TransportSpec, id: u32) -> Self {
+            let ports = dail_common::transport::ActorPorts::new(spec, id as usize, 64).unwrap();
+            Self { id, ports }
+        }
+
+        fn heartbeat(&self, tag: u64, state: ActorState) {
+            self.ports
+                .heartbeat(dail_common::wire::Heartbeat {
+                    layout_version: LAYOUT_VERSION,
+                    actor_id: self.id,
+                    run_tag: tag,
+                    state: state as u32,
+                    ..Default::default()
+                })
+                .unwrap();
+        }
+
+        /// The episodes of every request addressed to this actor, with the request's header.
+        fn requests(&self) -> Vec<(EvalRequest, Vec<u32>)> {
+            let mut out = vec![];
+            let id = self.id;
+            self.ports
+                .drain_eval_requests(|h, shares| {
+                    let eps = shares
+                        .iter()
+                        .filter(|s| s.actor_id == id)
+                        .flat_map(|s| s.first..s.first + s.count)
+                        .collect();
+                    out.push((*h, eps));
+                })
+                .unwrap();
+            out
+        }
+
+        /// Reports episode `e` with return `e` (and length `e + 1`).
+        fn answer(&self, h: &EvalRequest, e: u32) {
+            self.ports
+                .send_eval_result(EvalEpisode {
+                    layout_version: LAYOUT_VERSION,
+                    actor_id: self.id,
+                    run_tag: h.run_tag,
+                    learner_epoch: h.learner_epoch,
+                    episode: e,
+                    eval_id: h.eval_id,
+                    episode_return: f64::from(e),
+                    length: e + 1,
+                    success: NO_SUCCESS_FLAG,
+                })
+                .unwrap();
+        }
+    }
+
+    /// The final evaluation of the random control is split over the two live actors; one
+    /// leaves half-way, its unreported episodes go to the other, and the result is that of
+    /// all 20 episodes in episode order, whoever ran them.
+    #[test]
+    fn evaluation_episodes_of_a_departed_actor_are_reassigned() {
+        let run = format!("t-eval-reassign-{}", std::process::id());
+        let dir = std::env::temp_dir().join(&run);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cfg = Config::for_task_algo("cartpole", "random").unwrap();
+        cfg.actors = 2;
+        cfg.run.final_eval_episodes = 20;
+        let spec = TransportSpec::for_run(&cfg, &run).unwrap();
+        let tag = run_tag(&run);
+        let mut learner =
+            Learner::<dail_common::transport::InProcess>::new(cfg, &dir, &run).unwrap();
+        let actors = [FakeActor::new(&spec, 0), FakeActor::new(&spec, 1)];
+        for a in &actors {
+            a.heartbeat(tag, ActorState::Waiting);
+        }
+        assert_ne!(learner.poll().unwrap(), LearnerPoll::Finished);
+        let (h0, eps0) = actors[0].requests().pop().expect("actor 0 asked");
+        let (h1, eps1) = actors[1].requests().pop().expect("actor 1 asked");
+        assert_eq!(h0.policy_form, PolicyForm::Random as u32);
+        assert_eq!((h0.eval_id, h0.episodes), (h1.eval_id, 20));
+        assert_eq!(eps0, (0..10).collect::<Vec<_>>());
+        assert_eq!(eps1, (10..20).collect::<Vec<_>>());
+        // Actor 1 answers three episodes, one of them twice, and leaves.
+        for e in [10, 11, 11, 12] {
+            actors[1].answer(&h1, e);
+        }
+        actors[1].heartbeat(tag, ActorState::Leaving);
+        for &e in &eps0 {
+            actors[0].answer(&h0, e);
+        }
+        assert_ne!(learner.poll().unwrap(), LearnerPoll::Finished);
+        let (h, again) = actors[0].requests().pop().expect("reassigned to actor 0");
+        assert_eq!(h.eval_id, h0.eval_id);
+        assert_eq!(again, (13..20).collect::<Vec<_>>());
+        assert!(actors[1].requests().iter().all(|(_, e)| e.is_empty()));
+        for &e in &again {
+            actors[0].answer(&h, e);
+        }
+        // A stale answer (another evaluation id) changes nothing.
+        actors[0].answer(
+            &EvalRequest {
+                eval_id: h.eval_id + 7,
+                ..h
+            },
+            0,
+        );
+        actors[0].heartbeat(tag, ActorState::Waiting);
+        assert_eq!(learner.poll().unwrap(), LearnerPoll::Finished);
+        let summary = learner.finish().unwrap();
+        assert_eq!(summary.eval_episodes, 20);
+        assert_eq!(summary.eval_mean, 9.5);
+        let expect =
+            EvalResult::from_episodes((0..20).map(f64::from).collect(), (1..=20).collect());
+        assert_eq!(summary.eval_std, expect.std);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// The policy step and the value fit run side by side, and every network call splits its

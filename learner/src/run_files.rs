@@ -183,6 +183,10 @@ pub struct Summary {
     /// summaries written before it was recorded.
     #[serde(default)]
     pub learner_peak_rss_mib: Option<f64>,
+    /// Wall seconds of the final evaluation (run by the actors); `null` in summaries written
+    /// before it was recorded.
+    #[serde(default)]
+    pub final_eval_seconds: Option<f64>,
 }
 
 /// Peak resident memory of this process so far, MiB (Linux `ru_maxrss` is in KiB).

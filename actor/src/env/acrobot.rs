@@ -13,8 +13,8 @@ use rand::rngs::StdRng;
 use rand::Rng;
 
 use super::{
-    assert_obs_len, check_obs, check_state, discrete_action, np_square_pow, ActionSpace, Env,
-    EnvError, EnvSpec, StepResult,
+    assert_obs_len, check_obs, check_state, discrete_action, np_square_pow, Env, EnvError, EnvSpec,
+    StepResult,
 };
 
 /// Gymnasium ID.
@@ -43,13 +43,7 @@ pub const RESET_BOUND: f64 = 0.1;
 
 /// The `Acrobot-v1` spec.
 pub fn spec() -> EnvSpec {
-    EnvSpec {
-        id: ID,
-        obs_dim: 6,
-        action_space: ActionSpace::Discrete(3),
-        max_episode_steps: MAX_EPISODE_STEPS,
-        state_dim: 4,
-    }
+    super::registered_spec(ID)
 }
 
 /// One `Acrobot-v1` instance.

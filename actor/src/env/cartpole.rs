@@ -10,8 +10,7 @@ use rand::rngs::StdRng;
 use rand::Rng;
 
 use super::{
-    assert_obs_len, check_obs, check_state, discrete_action, ActionSpace, Env, EnvError, EnvSpec,
-    StepResult,
+    assert_obs_len, check_obs, check_state, discrete_action, Env, EnvError, EnvSpec, StepResult,
 };
 
 /// Gymnasium ID.
@@ -37,13 +36,7 @@ pub const RESET_BOUND: f64 = 0.05;
 
 /// The `CartPole-v1` spec.
 pub fn spec() -> EnvSpec {
-    EnvSpec {
-        id: ID,
-        obs_dim: 4,
-        action_space: ActionSpace::Discrete(2),
-        max_episode_steps: MAX_EPISODE_STEPS,
-        state_dim: 4,
-    }
+    super::registered_spec(ID)
 }
 
 /// One `CartPole-v1` instance.

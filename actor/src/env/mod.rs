@@ -39,49 +39,7 @@ use rand::rngs::StdRng;
 
 pub use adroit::AdroitDomain;
 
-/// Action space of an environment.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ActionSpace {
-    /// `n` discrete actions `0..n`; the index is carried as one `f32` holding an integer.
-    Discrete(usize),
-    /// A box of continuous actions with per-dimension bounds.
-    Box {
-        /// Lower bound of each action dimension.
-        low: Vec<f32>,
-        /// Upper bound of each action dimension.
-        high: Vec<f32>,
-    },
-}
-
-impl ActionSpace {
-    /// Number of `f32`s in one action: 1 for `Discrete` (the index), `low.len()` for `Box`.
-    pub fn dim(&self) -> usize {
-        match self {
-            ActionSpace::Discrete(_) => 1,
-            ActionSpace::Box { low, .. } => low.len(),
-        }
-    }
-
-    /// Whether this is a `Discrete` space.
-    pub fn is_discrete(&self) -> bool {
-        matches!(self, ActionSpace::Discrete(_))
-    }
-}
-
-/// Static description of an environment (Gymnasium's `EnvSpec` plus the shapes).
-#[derive(Debug, Clone, PartialEq)]
-pub struct EnvSpec {
-    /// Gymnasium ID, e.g. `"CartPole-v1"`.
-    pub id: &'static str,
-    /// Length of an observation.
-    pub obs_dim: usize,
-    /// The action space.
-    pub action_space: ActionSpace,
-    /// `TimeLimit`'s `max_episode_steps`: the step on which `truncated` becomes true.
-    pub max_episode_steps: usize,
-    /// Length of the physical state taken by [`Env::set_state`] and returned by [`Env::state`].
-    pub state_dim: usize,
-}
+pub use dail_common::env_spec::{ActionSpace, EnvSpec, ENV_IDS};
 
 /// What one [`Env::step`] returns besides the observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,11 +56,8 @@ pub struct StepResult {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     /// `make_env` / `env_spec` got an ID that is not in [`ENV_IDS`].
-    #[error(
-        "unknown environment '{0}' (expected one of CartPole-v1, Acrobot-v1, Pendulum-v1, \
-         AdroitHandDoor-v1, AdroitHandHammer-v1)"
-    )]
-    UnknownEnv(String),
+    #[error(transparent)]
+    UnknownEnv(#[from] dail_common::env_spec::UnknownEnv),
     /// The Adroit model files are not where they are looked for (see [`adroit::assets_dir`]).
     #[error("{env}: model file {path} not found: run scripts/setup_mujoco.sh (or set DAIL_ADROIT_ASSETS to the adroit_hand folder)")]
     MissingAssets {
@@ -254,15 +209,6 @@ pub(crate) fn check_snapshot(spec: &EnvSpec, snap: &[f64], extra: usize) -> Resu
     Ok(())
 }
 
-/// Gym IDs accepted by `make_env`.
-pub const ENV_IDS: [&str; 5] = [
-    "CartPole-v1",
-    "Acrobot-v1",
-    "Pendulum-v1",
-    "AdroitHandDoor-v1",
-    "AdroitHandHammer-v1",
-];
-
 /// Builds the environment registered under `id` (one of [`ENV_IDS`]) in its nominal domain. It
 /// must be reset (or given a state) before the first step. The Adroit tasks load their MuJoCo
 /// model ([`EnvError::MissingAssets`] when `scripts/setup_mujoco.sh` has not run).
@@ -291,20 +237,20 @@ pub fn make_env_with(id: &str, domain: &AdroitDomain) -> Result<Box<dyn Env>, En
         pendulum::ID => classic(Box::<pendulum::Pendulum>::default()),
         adroit::door::ID => Ok(Box::new(adroit::door::Door::new(domain)?)),
         adroit::hammer::ID => Ok(Box::new(adroit::hammer::Hammer::new(domain)?)),
-        _ => Err(EnvError::UnknownEnv(id.to_string())),
+        _ => Err(dail_common::env_spec::UnknownEnv(id.to_string()).into()),
     }
 }
 
-/// The spec of the environment registered under `id` (one of [`ENV_IDS`]).
+/// The spec of the environment registered under `id` (one of [`ENV_IDS`]): the registry's
+/// entry (`dail_common::env_spec`), which every env's own `spec()` returns.
 pub fn env_spec(id: &str) -> Result<EnvSpec, EnvError> {
-    match id {
-        cartpole::ID => Ok(cartpole::spec()),
-        acrobot::ID => Ok(acrobot::spec()),
-        pendulum::ID => Ok(pendulum::spec()),
-        adroit::door::ID => Ok(adroit::door::spec()),
-        adroit::hammer::ID => Ok(adroit::hammer::spec()),
-        _ => Err(EnvError::UnknownEnv(id.to_string())),
-    }
+    Ok(dail_common::env_spec::env_spec(id)?)
+}
+
+/// The registry's spec of an env this crate implements (a missing entry is a bug, caught by
+/// every test that builds the env).
+pub(crate) fn registered_spec(id: &str) -> EnvSpec {
+    dail_common::env_spec::env_spec(id).expect("every env of dail-actor is registered")
 }
 
 /// Checks a state passed to `set_state`: its length and finiteness, and the `obs` length.

@@ -16,8 +16,8 @@ use rand::rngs::StdRng;
 use rand::Rng;
 
 use super::{
-    assert_obs_len, check_obs, check_state, np_square_pow, np_square_powf, ActionSpace, Env,
-    EnvError, EnvSpec, StepResult,
+    assert_obs_len, check_obs, check_state, np_square_pow, np_square_powf, Env, EnvError, EnvSpec,
+    StepResult,
 };
 
 /// Gymnasium ID.
@@ -38,16 +38,7 @@ pub const RESET_SPEED: f64 = 1.0;
 
 /// The `Pendulum-v1` spec.
 pub fn spec() -> EnvSpec {
-    EnvSpec {
-        id: ID,
-        obs_dim: 3,
-        action_space: ActionSpace::Box {
-            low: vec![-MAX_TORQUE],
-            high: vec![MAX_TORQUE],
-        },
-        max_episode_steps: MAX_EPISODE_STEPS,
-        state_dim: 2,
-    }
+    super::registered_spec(ID)
 }
 
 /// Python's (and numpy's) float `a % b`: `fmod`, shifted to take the sign of `b`.

@@ -15,7 +15,7 @@ use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use super::{check_param, id_of, norm3, np_sum, unit_box, Adroit, AdroitDomain, Task};
+use super::{check_param, id_of, norm3, np_sum, Adroit, AdroitDomain, Task};
 use crate::env::{EnvError, EnvSpec};
 
 /// Gymnasium ID.
@@ -31,13 +31,7 @@ pub const PANEL_GEOM: usize = 54;
 
 /// The `AdroitHandDoor-v1` spec.
 pub fn spec() -> EnvSpec {
-    EnvSpec {
-        id: ID,
-        obs_dim: OBS_DIM,
-        action_space: unit_box(ACT_DIM),
-        max_episode_steps: super::MAX_EPISODE_STEPS,
-        state_dim: 30 + 30 + 3,
-    }
+    crate::env::registered_spec(ID)
 }
 
 /// `AdroitHandDoor-v1` in a given [`AdroitDomain`].

@@ -18,7 +18,7 @@ use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase};
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use super::{check_param, id_of, norm3, unit_box, Adroit, AdroitDomain, Task};
+use super::{check_param, id_of, norm3, Adroit, AdroitDomain, Task};
 use crate::env::{EnvError, EnvSpec};
 
 /// Gymnasium ID.
@@ -32,13 +32,7 @@ pub const SUCCESS_DISTANCE: f64 = 0.01;
 
 /// The `AdroitHandHammer-v1` spec.
 pub fn spec() -> EnvSpec {
-    EnvSpec {
-        id: ID,
-        obs_dim: OBS_DIM,
-        action_space: unit_box(ACT_DIM),
-        max_episode_steps: super::MAX_EPISODE_STEPS,
-        state_dim: 33 + 33 + 3,
-    }
+    crate::env::registered_spec(ID)
 }
 
 /// `AdroitHandHammer-v1` in a given [`AdroitDomain`].

@@ -60,9 +60,7 @@ use mujoco_rs::mujoco_c::{mj_forward, mj_resetData, mj_rnePostConstraint, mj_ste
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase, MjtState};
 use rand::rngs::StdRng;
 
-use super::{
-    assert_obs_len, check_obs, check_state, ActionSpace, Env, EnvError, EnvSpec, StepResult,
-};
+use super::{assert_obs_len, check_obs, check_state, Env, EnvError, EnvSpec, StepResult};
 
 /// Environment variable naming the folder with the Adroit MJCF files (overrides the default,
 /// `third_party/mujoco/adroit_hand` of this workspace).
@@ -145,13 +143,6 @@ pub fn assets_dir() -> PathBuf {
 }
 
 /// The action space of an Adroit task with `n` actuators: `Box(-1, 1, (n,))`.
-fn unit_box(n: usize) -> ActionSpace {
-    ActionSpace::Box {
-        low: vec![-1.0; n],
-        high: vec![1.0; n],
-    }
-}
-
 mod sealed {
     /// Keeps [`super::Task`] implemented by this crate only.
     pub trait Sealed {}

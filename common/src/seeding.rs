@@ -1,5 +1,6 @@
-//! Seeded random streams: one per (actor, env copy) and one per actor for action sampling,
-//! all derived from the run's master seed, so a run is reproducible and no two streams overlap.
+//! Seeded random streams: one per (actor, env copy), one per actor for action sampling and one
+//! per evaluation episode, all derived from the run's master seed, so a run is reproducible, no
+//! two streams overlap, and no stream depends on which process draws it.
 
 use rand::rngs::StdRng;
 use rand::SeedableRng;
@@ -23,6 +24,13 @@ pub mod purpose {
     pub const ENV: u64 = 1;
     /// Action sampling of one actor.
     pub const ACTION: u64 = 2;
-    /// Evaluation episodes.
+    /// Evaluation episodes (index: the episode).
     pub const EVAL: u64 = 3;
+    /// Random actions of one evaluation episode (the random control; index: the episode).
+    pub const EVAL_ACTION: u64 = 4;
+}
+
+/// Seed of the final (and `dail eval`) evaluation: distinct from every training-time stream.
+pub fn final_eval_seed(seed: u64) -> u64 {
+    mix(seed ^ 0x5EED_E7A1)
 }
