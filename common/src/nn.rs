@@ -48,7 +48,7 @@
 //! dfdx's matmul asks rayon for `rayon::current_num_threads()` and hands that to
 //! `gemm`, which would also split large products over the *global* pool; the first
 //! matmul initialises that pool with one thread per core if nobody did before. Call
-//! [`pin_threads`] once at process start to choose the size instead: actors use 1 (so
+//! [`size_rayon_pool`] once at process start to choose the size instead: actors use 1 (so
 //! many actors do not oversubscribe the machine), the learner `[run] learner_threads`
 //! (default: one per core; the actors wait for its update, so the cores are free).
 //! Inside a custom rayon pool, that pool's size is used.
@@ -802,10 +802,11 @@ impl Adam {
     }
 }
 
-/// Pins rayon's global pool (used by dfdx/gemm matmul and the chunks) to `n` threads; call
-/// once per process at start. `n = 0` means one per core. Idempotent (ignores "already
-/// initialised"), so only the first call, made before any matmul, has an effect.
-pub fn pin_threads(n: usize) {
+/// Sizes rayon's global pool (used by dfdx/gemm matmul and the chunks) to `n` threads; call
+/// once per process at start. `n = 0` means one per core. It binds no thread to a core. Only
+/// the first call, made before any matmul, has an effect: once the pool exists, later calls
+/// (and rayon's "already initialised" error) are ignored.
+pub fn size_rayon_pool(n: usize) {
     // Fails only if the global pool exists already, which is fine to ignore.
     let _ = rayon::ThreadPoolBuilder::new()
         .num_threads(n)
@@ -1383,7 +1384,7 @@ mod tests {
             serde_json::from_str::<Activation>("\"tanh\"").unwrap(),
             Activation::Tanh
         );
-        pin_threads(1);
-        pin_threads(2); // already initialised: ignored
+        size_rayon_pool(1);
+        size_rayon_pool(2); // already initialised: ignored
     }
 }

@@ -32,7 +32,7 @@ const ACT: usize = 1;
 
 /// `dail bench`.
 pub fn bench(a: BenchArgs) -> Result<()> {
-    dail_common::nn::pin_threads(a.threads);
+    dail_common::nn::size_rayon_pool(a.threads);
     let secs = a.seconds;
     let wanted = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
     for id in ENV_IDS

@@ -5,10 +5,14 @@ mod bench;
 mod bench_learner;
 mod cli;
 mod configs;
+mod demos_cmd;
+mod env_replay_cmd;
+mod eval_cmd;
+mod hidden_roles;
 mod plot;
 mod progress;
 mod report;
-mod roles;
+mod run_dir;
 mod serial;
 mod supervisor;
 
@@ -49,19 +53,19 @@ fn main() -> ExitCode {
         Command::Train(a) => supervisor::train(a),
         Command::Resume(a) => supervisor::resume(a),
         Command::Scale(a) => supervisor::scale(a),
-        Command::Eval(a) => roles::eval(a),
+        Command::Eval(a) => eval_cmd::eval(a),
         Command::Plot(a) => plot::plot(a),
         Command::Render(a) => plot::frames(a),
         Command::Config(a) => configs::config(a),
-        Command::Demos(a) => roles::demos(a),
+        Command::Demos(a) => demos_cmd::demos(a),
         Command::Report(a) => report::report(a),
         Command::Env {
             command: EnvCommand::Replay(a),
-        } => roles::replay(a),
+        } => env_replay_cmd::replay(a),
         Command::Bench(a) => bench::bench(a),
         Command::BenchPublisher(a) => bench::publisher(a),
-        Command::Learner(a) => roles::learner(a),
-        Command::Actor(a) => roles::actor(a),
+        Command::Learner(a) => hidden_roles::learner(a),
+        Command::Actor(a) => hidden_roles::actor(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -580,7 +580,7 @@ struct Side {
 /// Draws the first expert demonstration and one deterministic episode of the run's final
 /// policy into `out` ([`TRACE_SIZE`]).
 pub fn trace(run: &Path, demos: Option<&Path>, out: &Path) -> Result<()> {
-    let (cfg, policy, norm, _) = crate::roles::load_policy(run)?;
+    let (cfg, policy, norm, _) = crate::run_dir::load_policy(run)?;
     if cfg.algo == "random" {
         bail!("--trace needs a trained policy; algo random acts uniformly at random");
     }
@@ -811,7 +811,7 @@ fn render_subject(a: &RenderArgs) -> Result<RenderSubject> {
         _ => learner_domain(cfg),
     };
     if let Some(run) = &a.run {
-        let (cfg, policy, norm, _) = crate::roles::load_policy(run)?;
+        let (cfg, policy, norm, _) = crate::run_dir::load_policy(run)?;
         if cfg.algo == "random" {
             bail!("dail render needs a trained policy; algo random acts uniformly at random");
         }
@@ -858,7 +858,7 @@ pub fn frames(a: RenderArgs) -> Result<()> {
     use dail_actor::env::adroit::render::{render_strip, FRAME_HEIGHT, FRAME_WIDTH};
     use dail_actor::seeding::{purpose, stream};
 
-    dail_common::nn::pin_threads(1);
+    dail_common::nn::size_rayon_pool(1);
     let RenderSubject {
         cfg,
         domain,

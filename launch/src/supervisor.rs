@@ -18,7 +18,7 @@ use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 
 use crate::cli::{ResumeArgs, ScaleArgs, TrainArgs};
 use crate::progress::{eprint, Progress};
-use crate::roles::RUN_ID_FILE;
+use crate::run_dir::RUN_ID_FILE;
 
 /// Marker the learner writes once its services exist and version 0 is published.
 pub const READY_FILE: &str = "learner.ready";
@@ -291,7 +291,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
 /// same or another actor count, under a fresh run id (so nothing of the old processes can
 /// reach the new ones).
 pub fn resume(a: ResumeArgs) -> Result<()> {
-    let (mut cfg, _) = crate::roles::load_run(&a.run)?;
+    let (mut cfg, _) = crate::run_dir::load_run(&a.run)?;
     if let Some(n) = a.actors {
         cfg.actors = n;
     }
@@ -482,7 +482,7 @@ fn read_scale_request(dir: &Path) -> Result<Option<usize>> {
 /// `dail scale --run DIR --actors M`: asks the supervisor of a running training to make actors
 /// join or leave; the learner adapts its quota to the live actors without restarting.
 pub fn scale(a: ScaleArgs) -> Result<()> {
-    let (cfg, _) = crate::roles::load_run(&a.run)?;
+    let (cfg, _) = crate::run_dir::load_run(&a.run)?;
     if a.actors == 0 || a.actors > cfg.transport.max_actors {
         bail!(
             "--actors must lie in 1..={} (transport.max_actors of this run)",
