@@ -1,5 +1,7 @@
-//! Integration tests: every module launches the real `dail` binary.
+//! Integration tests: every module but `architecture` (which reads the tree) launches the real
+//! `dail` binary.
 mod adroit;
+mod architecture;
 mod bad_input;
 mod bench;
 mod checkpoints;
