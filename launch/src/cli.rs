@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::builder::PossibleValuesParser;
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// DAIL-GAN: domain-adaptive imitation learning with a distributed actor–learner system on one
 /// machine's shared memory.
@@ -126,7 +127,7 @@ pub enum Command {
 pub enum EnvCommand {
     /// Replay an action sequence from a given state; prints one JSON object per step.
     #[command(
-        after_help = "Example:\n  printf '0\\n1\\n1\\n' > acts.txt\n  dail env replay --env CartPole-v1 --init-state '[0,0,0.01,0]' --actions acts.txt"
+        after_help = "Examples:\n  printf '0\\n1\\n1\\n' > acts.txt\n  dail env replay --env CartPole-v1 --init-state '[0,0,0.01,0]' --actions acts.txt\n  dail env replay --env AdroitHandDoor-v1 --domain learner --init-state \"$(cat door-state.json)\" --actions door-actions.txt"
     )]
     Replay(ReplayArgs),
 }
@@ -248,15 +249,30 @@ pub struct EvalArgs {
 /// Arguments of `dail env replay`.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// Gymnasium id: CartPole-v1, Acrobot-v1 or Pendulum-v1.
-    #[arg(long)]
+    /// Gymnasium id of the environment.
+    #[arg(long, value_parser = PossibleValuesParser::new(dail_actor::env::ENV_IDS))]
     pub env: String,
-    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`).
+    /// Physics to replay in.
+    #[arg(long, value_enum, default_value_t = ReplayDomain::Nominal)]
+    pub domain: ReplayDomain,
+    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`; for the
+    /// Adroit envs qpos, qvel and the randomised body position).
     #[arg(long, allow_hyphen_values = true)]
     pub init_state: String,
     /// File with one JSON action per line.
     #[arg(long)]
     pub actions: PathBuf,
+}
+
+/// The physics `dail env replay` steps an env in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ReplayDomain {
+    /// The env as registered (Gymnasium's, gymnasium-robotics').
+    Nominal,
+    /// The `[learner_domain]` physics of the task whose learner trains in this env (`dail
+    /// config --task door` shows Door's). Refused for an env whose physics no task shifts (the
+    /// classic-control envs).
+    Learner,
 }
 
 /// Arguments of `dail scale`.
@@ -407,4 +423,28 @@ pub struct ReportArgs {
     /// Only collect finished runs; train nothing.
     #[arg(long)]
     pub collect_only: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// `dail env replay --help` lists every registered env, from the registry itself.
+    #[test]
+    fn env_replay_help_names_every_registered_env() {
+        let mut cli = Cli::command();
+        let replay = cli
+            .find_subcommand_mut("env")
+            .and_then(|c| c.find_subcommand_mut("replay"))
+            .expect("dail env replay");
+        let help = replay.render_long_help().to_string();
+        for id in dail_actor::env::ENV_IDS {
+            assert!(
+                help.contains(id),
+                "`dail env replay --help` does not name {id}:\n{help}"
+            );
+        }
+        assert!(help.contains("learner"), "{help}");
+    }
 }

@@ -1,8 +1,15 @@
-//! `dail env replay` prints one JSON object per step, as specified.
+//! `dail env replay` prints one JSON object per step, as specified, in the nominal physics or
+//! (`--domain learner`, the Adroit envs) in a task's learner domain.
 
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use dail_tests::{run_dail, scratch, show};
+use dail_tests::{dail_bin, run_dail, scratch, show, wait_child};
+use ndarray::{Array1, Array2};
+use ndarray_npy::NpzReader;
 
 #[test]
 fn cartpole_replay_prints_json_steps_until_termination() {
@@ -71,4 +78,180 @@ fn pendulum_replay_runs_to_truncation() {
     let last: serde_json::Value = serde_json::from_str(lines[199]).unwrap();
     assert_eq!(last["truncated"], serde_json::Value::Bool(true));
     assert_eq!(last["terminated"], serde_json::Value::Bool(false));
+}
+
+/// The learner-domain trajectory of an Adroit reference (`actor/tests/data/adroit/<stem>.npz`,
+/// recorded with gymnasium-robotics by `scripts/adroit_reference.py`: Door with panel friction
+/// 4, Hammer with mass 1 kg, the DAPG expert's mean actions): start state, actions, the
+/// observations gymnasium-robotics returned and the v0 rewards.
+struct Reference {
+    init_state: Vec<f64>,
+    actions: Vec<Vec<f32>>,
+    obs: Vec<Vec<f32>>,
+    reward_v0: Vec<f64>,
+}
+
+fn learner_domain_reference(stem: &str) -> Reference {
+    let path: PathBuf = [
+        env!("CARGO_MANIFEST_DIR"),
+        "..",
+        "actor",
+        "tests",
+        "data",
+        "adroit",
+    ]
+    .iter()
+    .collect::<PathBuf>()
+    .join(format!("{stem}.npz"));
+    let file = File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut npz = NpzReader::new(BufReader::new(file)).expect("npz");
+    let starts: Array1<i64> = npz.by_name("starts").expect("starts");
+    let lengths: Array1<i64> = npz.by_name("lengths").expect("lengths");
+    let domain: Array1<i64> = npz.by_name("domain").expect("domain");
+    let init_state: Array2<f64> = npz.by_name("init_state").expect("init_state");
+    let actions: Array2<f32> = npz.by_name("actions").expect("actions");
+    let obs: Array2<f32> = npz.by_name("obs").expect("obs");
+    let reward_v0: Array1<f64> = npz.by_name("reward_v0").expect("reward_v0");
+    let t = domain
+        .iter()
+        .position(|&d| d == 1)
+        .unwrap_or_else(|| panic!("{}: no learner-domain trajectory", path.display()));
+    let (s0, n) = (starts[t] as usize, lengths[t] as usize);
+    let rows = |a: &Array2<f32>| (s0..s0 + n).map(|r| a.row(r).to_vec()).collect();
+    Reference {
+        init_state: init_state.row(t).to_vec(),
+        actions: rows(&actions),
+        obs: rows(&obs),
+        reward_v0: reward_v0.slice(ndarray::s![s0..s0 + n]).to_vec(),
+    }
+}
+
+/// `dail env replay --env ENV --domain DOMAIN` of a reference's start and actions, as written
+/// by serde_json (shortest round-trip decimals; each f32 action widened to f64, exactly);
+/// returns (observations, rewards, last truncated flag).
+fn replay_reference(
+    dir: &Path,
+    env: &str,
+    domain: &str,
+    r: &Reference,
+) -> (Vec<Vec<f32>>, Vec<f64>, bool) {
+    let acts = dir.join(format!("{env}-{domain}.txt"));
+    let lines: Vec<String> = r
+        .actions
+        .iter()
+        .map(|a| {
+            let wide: Vec<f64> = a.iter().map(|&v| f64::from(v)).collect();
+            serde_json::to_string(&wide).unwrap()
+        })
+        .collect();
+    std::fs::write(&acts, lines.join("\n")).unwrap();
+    let state = serde_json::to_string(&r.init_state).unwrap();
+    // 200 records overflow a pipe that nobody reads while waiting: stdout goes to a file.
+    let records = dir.join(format!("{env}-{domain}.jsonl"));
+    let mut child = Command::new(dail_bin())
+        .args(["env", "replay", "--env", env, "--domain", domain])
+        .args(["--init-state", &state, "--actions", acts.to_str().unwrap()])
+        .stdin(Stdio::null())
+        .stdout(File::create(&records).unwrap())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn dail");
+    let (status, stderr) = wait_child(&mut child, Duration::from_secs(120), "dail env replay");
+    assert!(
+        status.success(),
+        "{env} --domain {domain}: {status:?}\n{stderr}"
+    );
+    let mut obs = Vec::new();
+    let mut rewards = Vec::new();
+    let mut truncated = false;
+    for line in std::fs::read_to_string(&records).unwrap().lines() {
+        let rec: serde_json::Value = serde_json::from_str(line).expect("one JSON record a line");
+        let o: Vec<f64> = serde_json::from_value(rec["obs"].clone()).expect("obs");
+        // The f32 observation widened to f64: narrowing it back is exact.
+        obs.push(o.iter().map(|&v| v as f32).collect());
+        rewards.push(rec["reward"].as_f64().expect("reward"));
+        truncated = rec["truncated"].as_bool().expect("truncated");
+    }
+    (obs, rewards, truncated)
+}
+
+/// `--domain learner` replays Door and Hammer in their tasks' learner-domain physics: step for
+/// step the observations gymnasium-robotics recorded in that domain (bit for bit) and its v0
+/// rewards, where the nominal physics goes elsewhere from the same start and actions.
+#[test]
+fn adroit_replay_in_the_learner_domain_matches_gymnasium_robotics() {
+    let dir = scratch("replay-adroit-learner");
+    for (env, stem) in [
+        ("AdroitHandDoor-v1", "door"),
+        ("AdroitHandHammer-v1", "hammer"),
+    ] {
+        let r = learner_domain_reference(stem);
+        let n = r.actions.len();
+        let (obs, rewards, truncated) = replay_reference(&dir, env, "learner", &r);
+        assert_eq!(obs.len(), n, "{env}: one record per action");
+        assert!(truncated, "{env}: the 200-step limit ends the episode");
+        for k in 0..n {
+            assert_eq!(
+                obs[k],
+                r.obs[k],
+                "{env} learner domain, step {}: observation",
+                k + 1
+            );
+            assert!(
+                (rewards[k] - r.reward_v0[k]).abs() <= 1e-9,
+                "{env} learner domain, step {}: reward {} vs {}",
+                k + 1,
+                rewards[k],
+                r.reward_v0[k]
+            );
+        }
+        let (nominal, _, _) = replay_reference(&dir, env, "nominal", &r);
+        assert_eq!(nominal.len(), n, "{env}");
+        let differing = (0..n).filter(|&k| nominal[k] != r.obs[k]).count();
+        assert!(
+            differing > n / 2,
+            "{env}: the nominal physics should leave the learner-domain trajectory, but only \
+             {differing} of {n} observations differ"
+        );
+        eprintln!("{env}: learner domain = reference on {n} steps; nominal differs on {differing}");
+    }
+}
+
+/// The classic-control envs have no learner-domain physics (their cross-domain tasks change
+/// the env, not its physics): `--domain learner` is refused with one line rather than quietly
+/// replaying the nominal physics.
+#[test]
+fn classic_envs_refuse_the_learner_domain() {
+    let dir = scratch("replay-classic-learner");
+    let acts = dir.join("a.txt");
+    std::fs::write(&acts, "").unwrap();
+    for (env, state) in [
+        ("CartPole-v1", "[0,0,0,0]"),
+        ("Acrobot-v1", "[0,0,0,0]"),
+        ("Pendulum-v1", "[0,0]"),
+    ] {
+        let args = [
+            "env",
+            "replay",
+            "--env",
+            env,
+            "--init-state",
+            state,
+            "--actions",
+            acts.to_str().unwrap(),
+        ];
+        let ok = run_dail(&args, Duration::from_secs(30));
+        assert!(ok.status.success(), "{}", show(&ok));
+        let mut learner = args.to_vec();
+        learner.extend(["--domain", "learner"]);
+        let out = run_dail(&learner, Duration::from_secs(30));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{}", show(&out));
+        assert_eq!(stderr.lines().count(), 1, "{}", show(&out));
+        assert!(
+            stderr.contains(env) && stderr.contains("--domain nominal"),
+            "{}",
+            show(&out)
+        );
+    }
 }

@@ -2,13 +2,14 @@
 //!
 //! An action file has one JSON action per line: an integer index for discrete environments
 //! (`0`, `1`, ...), an array of numbers for continuous ones (`[0.5]` for Pendulum). Blank
-//! lines are skipped. Numbers are parsed with Rust's correctly rounded `f64` parser and then
-//! rounded to `f32`, exactly as `np.array(json.loads(line), dtype=np.float32)` does.
-//! [`parse_state`] reads an initial state (a JSON array) the same exact way.
+//! lines are skipped. Numbers are parsed correctly rounded to `f64` (serde_json with its
+//! `float_roundtrip` feature, which the workspace enables) and then rounded to `f32`, exactly as
+//! `np.array(json.loads(line), dtype=np.float32)` does. [`parse_state`] reads an initial state
+//! (a JSON array) the same exact way.
 
 use serde::{Deserialize, Serialize};
 
-use super::{make_env, ActionSpace, EnvError, EnvSpec};
+use super::{make_env_with, ActionSpace, AdroitDomain, EnvError, EnvSpec};
 
 /// One step of a replayed trajectory: what Gymnasium's `step` returned (the float32
 /// observation widened to `f64`).
@@ -36,35 +37,27 @@ fn quote(line: &str) -> String {
     }
 }
 
-/// The numbers of `text`, a JSON array already parsed by serde_json into `items`, re-read
-/// exactly: serde_json's default float parser (without its `float_roundtrip` feature) is not
-/// correctly rounded for long literals, and a 1-ulp error in an Acrobot state grows
-/// chaotically. The array is flat (every item a number), so its tokens are split on commas
-/// and parsed with Rust's correctly rounded parser.
-fn exact_numbers(text: &str, items: &[serde_json::Value]) -> Result<Vec<f64>, String> {
-    if let Some(j) = items.iter().position(|v| !v.is_number()) {
-        return Err(format!("value {j} is not a number: {}", quote(text)));
-    }
-    let inner = text.trim();
-    let inner = inner[1..inner.len() - 1].trim();
-    if inner.is_empty() {
-        return Ok(Vec::new());
-    }
-    inner
-        .split(',')
+/// The numbers of a JSON array that serde_json parsed from `text` (quoted in the error), as
+/// `f64`. serde_json's `float_roundtrip` parser is correctly rounded, so each is the `f64`
+/// nearest its literal (a 1-ulp error in an Acrobot state would grow chaotically; a unit test
+/// checks the parser).
+fn numbers(text: &str, items: &[serde_json::Value]) -> Result<Vec<f64>, String> {
+    items
+        .iter()
         .enumerate()
-        .map(|(j, tok)| {
-            let tok = tok.trim();
-            tok.parse::<f64>()
-                .map_err(|e| format!("value {j} ({tok}): {e}"))
+        .map(|(j, v)| {
+            v.as_f64()
+                .ok_or_else(|| format!("value {j} is not a number: {}", quote(text)))
         })
         .collect()
 }
 
 /// Parses a state given as a JSON array of numbers (e.g. a `--init-state` argument) for the
-/// environment `spec`, reading every number exactly (unlike `serde_json::from_str`, whose
-/// default float parser can be 1 ulp off on 17-digit literals). Errors on bad JSON,
-/// non-numbers, non-finite values or a wrong length.
+/// environment `spec`, every number correctly rounded. Errors on bad JSON or non-numbers; the
+/// state's length and finiteness are checked where every state is, by [`Env::set_state`]
+/// (which [`replay`] calls).
+///
+/// [`Env::set_state`]: super::Env::set_state
 pub fn parse_state(text: &str, spec: &EnvSpec) -> Result<Vec<f64>, EnvError> {
     let bad = |msg: String| EnvError::BadState { env: spec.id, msg };
     let value: serde_json::Value =
@@ -76,22 +69,7 @@ pub fn parse_state(text: &str, spec: &EnvSpec) -> Result<Vec<f64>, EnvError> {
             quote(text.trim())
         )));
     };
-    let state = exact_numbers(text, items).map_err(bad)?;
-    if state.len() != spec.state_dim {
-        return Err(EnvError::WrongStateLen {
-            env: spec.id,
-            expected: spec.state_dim,
-            got: state.len(),
-        });
-    }
-    if let Some((index, &value)) = state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(EnvError::NonFiniteState {
-            env: spec.id,
-            index,
-            value,
-        });
-    }
-    Ok(state)
+    numbers(text.trim(), items).map_err(bad)
 }
 
 /// Parses a file of one JSON action per line (an integer for discrete envs, an array of numbers for Pendulum);
@@ -150,7 +128,7 @@ pub fn parse_actions(text: &str, spec: &EnvSpec) -> Result<Vec<Vec<f32>>, EnvErr
                     )));
                 }
                 let values =
-                    exact_numbers(line, items).map_err(|m| bad(format!("{}, {m}", expected())))?;
+                    numbers(line, items).map_err(|m| bad(format!("{}, {m}", expected())))?;
                 let mut action = Vec::with_capacity(dim);
                 for (j, v) in values.into_iter().enumerate() {
                     let a = v as f32;
@@ -166,14 +144,16 @@ pub fn parse_actions(text: &str, spec: &EnvSpec) -> Result<Vec<Vec<f32>>, EnvErr
     Ok(actions)
 }
 
-/// Sets `init_state`, applies the actions in order, one record per step; stops after the step that
-/// terminates or truncates (later actions are ignored).
+/// Builds env `id` in `domain` ([`make_env_with`]: a shift applies to the Adroit envs only),
+/// sets `init_state`, applies the actions in order, one record per step; stops after the step
+/// that terminates or truncates (later actions are ignored).
 pub fn replay(
     id: &str,
+    domain: &AdroitDomain,
     init_state: &[f64],
     actions: &[Vec<f32>],
 ) -> Result<Vec<StepRecord>, EnvError> {
-    let mut env = make_env(id)?;
+    let mut env = make_env_with(id, domain)?;
     let mut obs = vec![0.0f32; env.spec().obs_dim];
     env.set_state(init_state, &mut obs)?;
     let mut records = Vec::with_capacity(actions.len().min(env.spec().max_episode_steps));
@@ -196,7 +176,7 @@ pub fn replay(
 /// (written by `scripts/gym_reference.py`).
 #[cfg(test)]
 pub(crate) mod reference {
-    use super::super::{env_spec, make_env};
+    use super::super::{env_spec, make_env, AdroitDomain};
     use super::{parse_actions, replay};
     use serde::Deserialize;
 
@@ -214,11 +194,11 @@ pub(crate) mod reference {
     #[derive(Deserialize)]
     struct RefTrajectory {
         name: String,
-        /// Also re-read exactly by `exact_arrays`.
         init_state: Vec<f64>,
         init_obs: Vec<f64>,
         actions: Vec<serde_json::Value>,
         obs: Vec<Vec<f64>>,
+        reward: Vec<f64>,
         terminated: Vec<bool>,
         truncated: Vec<bool>,
     }
@@ -241,27 +221,6 @@ pub(crate) mod reference {
         pub terminated_and_truncated: bool,
         /// Per component, the largest `|obs|` in the reference.
         pub max_abs_obs: Vec<f64>,
-    }
-
-    /// Re-reads every flat float array stored under `key` with Rust's correctly rounded
-    /// parser: serde_json's default float parser (no `float_roundtrip` feature) can be 1 ulp
-    /// off on 17-digit literals, which would blur a bit-exact comparison.
-    fn exact_arrays(json: &str, key: &str) -> Vec<Vec<f64>> {
-        let pat = format!("\"{key}\":[");
-        json.match_indices(&pat)
-            .map(|(i, _)| {
-                let start = i + pat.len();
-                let end = start + json[start..].find(']').expect("closing bracket");
-                let body = json[start..end].trim();
-                if body.is_empty() {
-                    Vec::new()
-                } else {
-                    body.split(',')
-                        .map(|t| t.trim().parse().expect("float literal"))
-                        .collect()
-                }
-            })
-            .collect()
     }
 
     fn dev(a: f64, b: f64) -> f64 {
@@ -295,13 +254,9 @@ pub(crate) mod reference {
             terminated_and_truncated: false,
             max_abs_obs: vec![0.0; spec.obs_dim],
         };
-        let init_states = exact_arrays(json, "init_state");
-        let rewards = exact_arrays(json, "reward");
-        assert_eq!(init_states.len(), file.trajectories.len());
-        assert_eq!(rewards.len(), file.trajectories.len());
-        for ((t, init_state), reward) in file.trajectories.iter().zip(&init_states).zip(&rewards) {
+        for t in &file.trajectories {
+            let (init_state, reward) = (&t.init_state, &t.reward);
             let n = t.obs.len();
-            assert_eq!(init_state.len(), t.init_state.len());
             assert!(n > 0, "{}: empty trajectory", t.name);
             assert_eq!(t.actions.len(), n, "{}", t.name);
             assert_eq!(
@@ -330,7 +285,8 @@ pub(crate) mod reference {
                 let last = actions[n - 1].clone();
                 actions.extend(std::iter::repeat_n(last, 5));
             }
-            let records = replay(&file.env_id, init_state, &actions).unwrap();
+            let records =
+                replay(&file.env_id, &AdroitDomain::NOMINAL, init_state, &actions).unwrap();
             assert_eq!(records.len(), n, "{}: replay length", t.name);
 
             for (k, rec) in records.iter().enumerate() {
@@ -467,15 +423,17 @@ mod tests {
     }
 
     #[test]
-    fn parse_state_is_exact_and_checked() {
+    fn parse_state_is_exact_and_leaves_the_length_to_the_env() {
         let acro = env_spec("Acrobot-v1").unwrap();
         let lits = ["0.12345678901234568", "-2.9802322387695312e-8", "3", "1e-3"];
         let text = format!(" [{}] ", lits.join(", "));
         let state = parse_state(&text, &acro).unwrap();
         let want: Vec<f64> = lits.iter().map(|l| l.parse().unwrap()).collect();
         assert_eq!(state, want);
+        // The one length check is the env's, in `set_state`.
+        let short = parse_state("[1, 2]", &acro).unwrap();
         assert!(matches!(
-            parse_state("[1, 2]", &acro),
+            replay("Acrobot-v1", &AdroitDomain::NOMINAL, &short, &[]),
             Err(EnvError::WrongStateLen { got: 2, .. })
         ));
         for bad in [
@@ -500,7 +458,13 @@ mod tests {
     fn replay_stops_at_termination() {
         // The pole starts beyond the angle threshold: the first step terminates.
         let actions = vec![vec![1.0]; 10];
-        let recs = replay("CartPole-v1", &[0.0, 0.0, 0.3, 0.0], &actions).unwrap();
+        let recs = replay(
+            "CartPole-v1",
+            &AdroitDomain::NOMINAL,
+            &[0.0, 0.0, 0.3, 0.0],
+            &actions,
+        )
+        .unwrap();
         assert_eq!(recs.len(), 1);
         assert!(recs[0].terminated && !recs[0].truncated);
         assert_eq!(recs[0].reward, 1.0);
@@ -509,7 +473,7 @@ mod tests {
     #[test]
     fn replay_stops_at_truncation() {
         let actions = vec![vec![0.0]; 250];
-        let recs = replay("Pendulum-v1", &[0.0, 0.0], &actions).unwrap();
+        let recs = replay("Pendulum-v1", &AdroitDomain::NOMINAL, &[0.0, 0.0], &actions).unwrap();
         assert_eq!(recs.len(), 200);
         assert!(recs[199].truncated && !recs[199].terminated);
         assert!(recs[..199].iter().all(|r| !r.truncated));
@@ -520,7 +484,13 @@ mod tests {
 
     #[test]
     fn replay_runs_out_of_actions() {
-        let recs = replay("Acrobot-v1", &[0.0; 4], &[vec![2.0], vec![0.0]]).unwrap();
+        let recs = replay(
+            "Acrobot-v1",
+            &AdroitDomain::NOMINAL,
+            &[0.0; 4],
+            &[vec![2.0], vec![0.0]],
+        )
+        .unwrap();
         assert_eq!(recs.len(), 2);
         assert!(recs
             .iter()
@@ -530,17 +500,71 @@ mod tests {
     #[test]
     fn replay_reports_errors() {
         assert!(matches!(
-            replay("Nope-v0", &[], &[]),
+            replay("Nope-v0", &AdroitDomain::NOMINAL, &[], &[]),
             Err(EnvError::UnknownEnv(_))
         ));
         assert!(matches!(
-            replay("CartPole-v1", &[0.0; 3], &[]),
+            replay("CartPole-v1", &AdroitDomain::NOMINAL, &[0.0; 3], &[]),
             Err(EnvError::WrongStateLen { got: 3, .. })
         ));
         assert!(matches!(
-            replay("CartPole-v1", &[0.0; 4], &[vec![0.0], vec![5.0]]),
+            replay(
+                "CartPole-v1",
+                &AdroitDomain::NOMINAL,
+                &[0.0; 4],
+                &[vec![0.0], vec![5.0]]
+            ),
             Err(EnvError::InvalidAction { .. })
         ));
+    }
+
+    /// What lets this module read numbers with serde_json alone: with the workspace's
+    /// `float_roundtrip` feature its parser gives the nearest `f64` (Rust's `str::parse`, which
+    /// is correctly rounded), here on 17-digit and 40-digit literals of random doubles and on
+    /// literals halfway between two doubles. Without the feature, serde_json's faster parser is
+    /// 1 ulp off on some of them, and this test fails.
+    #[test]
+    fn serde_json_parses_numbers_correctly_rounded() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+        let mut literals = Vec::new();
+        for _ in 0..20_000 {
+            // Any finite double (every magnitude, subnormals included), and the state-like.
+            let x = f64::from_bits(rng.gen::<u64>());
+            let y = rng.gen::<f64>() * 10f64.powi(rng.gen_range(-8..8));
+            for v in [x, -y].into_iter().filter(|v| v.is_finite()) {
+                literals.push(format!("{v:.16e}"));
+                literals.push(format!("{v:.39e}"));
+                literals.push(format!("{v}"));
+            }
+            // The integer exactly halfway between the doubles m·2^e and (m + 1)·2^e (53-bit m;
+            // the tie goes to the even one).
+            let m = u128::from((rng.gen::<u64>() >> 11) | (1 << 52));
+            literals.push(format!("{}", (2 * m + 1) << rng.gen_range(0..74)));
+            // A long literal: 17 to 20 digits, then a 5, scaled.
+            let (d, e) = (rng.gen::<u64>(), rng.gen_range(-30..30));
+            literals.push(format!("{d}5e{e}"));
+        }
+        let mut wrong = Vec::new();
+        for lit in &literals {
+            let want: f64 = lit.parse().unwrap();
+            let got: f64 = serde_json::from_str(lit).unwrap();
+            if got.to_bits() != want.to_bits() {
+                wrong.push(format!("{lit}: serde_json {got:e}, nearest {want:e}"));
+            }
+        }
+        assert!(
+            wrong.is_empty(),
+            "{} of {} literals misread (is serde_json's float_roundtrip feature on?): {:?}",
+            wrong.len(),
+            literals.len(),
+            &wrong[..wrong.len().min(5)]
+        );
+        // And through `parse_state` / `parse_actions`, which read a JSON array.
+        let text = format!("[{}]", literals[..4].join(","));
+        let spec = env_spec("Acrobot-v1").unwrap();
+        let want: Vec<f64> = literals[..4].iter().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(parse_state(&text, &spec).unwrap(), want);
     }
 
     #[test]
