@@ -74,6 +74,9 @@
 //! meta = json.loads(md["meta"]); update = int(md["update"])
 //! ```
 //!
+//! The learner's networks are named as `torch.nn.Sequential` names them (`policy.0.weight`,
+//! …) and `meta` says how to rebuild them: see [`crate::torch_names`].
+//!
 //! [safetensors]: https://huggingface.co/docs/safetensors
 
 use std::borrow::Cow;
@@ -86,7 +89,12 @@ use safetensors::tensor::TensorInfo;
 use safetensors::{Dtype, SafeTensors, View};
 
 /// The format version this build writes and the newest it reads.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+///
+/// 1: each network one flat tensor; 2: the networks' tensors named per layer as PyTorch names
+/// them ([`crate::torch_names`]). The container and the checksum are the same in both, so this
+/// module reads either; the learner refuses version 1's flat tensors with a message saying so.
+/// A build of version 1 refuses files of version 2 as newer.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
 
 /// The value of the `format` metadata key of every checkpoint.
 pub const CHECKPOINT_FORMAT: &str = "dail-gan-checkpoint";
@@ -201,7 +209,7 @@ fn corrupt(path: &Path, msg: impl std::fmt::Display) -> CheckpointError {
 /// 1 for an empty shape).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tensor {
-    /// Unique name within the checkpoint, e.g. `policy.0.weight` or `adam.policy.0.weight.m`.
+    /// Unique name within the checkpoint, e.g. `policy.0.weight` or `adam.value.m`.
     pub name: String,
     /// The shape; `[]` is a scalar.
     pub shape: Vec<usize>,
@@ -1123,10 +1131,10 @@ mod tests {
             matches!(
                 e,
                 CheckpointError::NewerFormat {
-                    found: 2,
-                    supported: 1,
+                    found,
+                    supported: CHECKPOINT_FORMAT_VERSION,
                     ..
-                }
+                } if found == CHECKPOINT_FORMAT_VERSION + 1
             ),
             "{e}"
         );

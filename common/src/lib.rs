@@ -10,7 +10,9 @@
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
-//! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
+//! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products;
+//! - [`torch_names`]: checkpoint networks named as `torch.nn.Sequential` names them, and the
+//!   metadata that rebuilds the policy without this code base.
 pub mod checkpoint;
 pub mod config;
 pub mod config_doc;
@@ -22,6 +24,7 @@ pub mod gama_pa_config;
 pub mod nn;
 pub mod normalizer;
 pub mod policy;
+pub mod torch_names;
 pub mod transport;
 pub mod wire;
 

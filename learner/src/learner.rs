@@ -31,7 +31,7 @@ use crate::run_files::{
     write_json, write_metrics_csv, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE,
 };
 use crate::trpo::{Trpo, TrpoStats};
-use dail_common::checkpoint::{newest_valid, Checkpoint, Tensor};
+use dail_common::checkpoint::{newest_valid, Checkpoint};
 
 /// How long the learner waits for the configured actors to join.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
@@ -606,29 +606,43 @@ impl<S: Service> Learner<S> {
     /// Everything needed to continue this run: networks, optimiser states, normaliser,
     /// counters and algorithm state (random streams are functions of the counters).
     pub fn checkpoint(&self) -> Checkpoint {
-        let mut tensors = vec![
-            flat("policy", self.trpo.policy.params()),
-            flat("value", self.trpo.value.params()),
-            flat("value_adam_m", self.trpo.value_opt.m.clone()),
-            flat("value_adam_v", self.trpo.value_opt.v.clone()),
-        ];
+        use dail_common::torch_names::{NamedNets, PolicyMeta, VALUE};
+        // Networks named per layer as torch.nn.Sequential names them (torch_names docs); the
+        // Adam moments stay flat, under `adam.`.
+        let mut named = NamedNets::default();
+        named.policy(&self.trpo.policy);
+        named.mlp(VALUE, &self.trpo.value, &self.trpo.value.params());
+        named.flat("adam.value.m", self.trpo.value_opt.m.clone());
+        named.flat("adam.value.v", self.trpo.value_opt.v.clone());
         let mut algo_meta = serde_json::Value::Null;
         if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &self.algo {
             let st = gan.state();
-            for (name, p, adam) in [
-                ("feature", &st.feature, &st.adam_feature),
-                ("generator", &st.generator, &st.adam_generator),
-                ("discriminator", &st.discriminator, &st.adam_discriminator),
-            ] {
-                tensors.push(flat(&format!("gan/{name}"), p.clone()));
-                tensors.push(flat(&format!("gan/{name}_adam_m"), adam.m.clone()));
-                tensors.push(flat(&format!("gan/{name}_adam_v"), adam.v.clone()));
+            let nets = gan.networks();
+            for ((name, net), (p, adam)) in nets.into_iter().zip([
+                (&st.feature, &st.adam_feature),
+                (&st.generator, &st.adam_generator),
+                (&st.discriminator, &st.adam_discriminator),
+            ]) {
+                named.mlp(&format!("gan.{name}"), net, p);
+                named.flat(&format!("adam.gan.{name}.m"), adam.m.clone());
+                named.flat(&format!("adam.gan.{name}.v"), adam.v.clone());
             }
             algo_meta = json!({
                 "adam_t": [st.adam_feature.t, st.adam_generator.t, st.adam_discriminator.t],
                 "obs_stats": st.obs_stats,
             });
         }
+        let bounds = match &self.spec.action_space {
+            dail_actor::env::ActionSpace::Box { low, high } => Some((&low[..], &high[..])),
+            dail_actor::env::ActionSpace::Discrete(_) => None,
+        };
+        let policy_meta = PolicyMeta::new(
+            &self.trpo.policy,
+            &self.norm,
+            self.cfg.policy.normalize_obs,
+            self.cfg.policy.obs_clip,
+            bounds,
+        );
         let c = self.counters;
         Checkpoint {
             task: self.cfg.task.clone(),
@@ -636,8 +650,10 @@ impl<S: Service> Learner<S> {
             update: c.updates,
             policy_version: self.version,
             env_steps: c.env_steps,
-            tensors,
+            tensors: named.tensors,
             meta: json!({
+                "nets": named.nets,
+                "policy": policy_meta,
                 "config": self.cfg.to_toml(),
                 "counters": {
                     "env_steps": c.env_steps, "env_steps_trained": c.env_steps_trained,
@@ -696,6 +712,8 @@ impl<S: Service> Learner<S> {
     }
 
     fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
+        use dail_common::torch_names::{check_layout, mlp_params, policy_params, VALUE};
+        check_layout(c).map_err(|e| e.to_string())?;
         let t = |name: &str| -> Result<&[f32], String> {
             c.tensor(name)
                 .map(|t| t.data.as_slice())
@@ -706,14 +724,12 @@ impl<S: Service> Learner<S> {
             v[k].as_u64().ok_or_else(|| format!("meta `{k}` missing"))
         };
         let mut policy = self.trpo.policy.clone();
-        policy
-            .set_params(t("policy")?)
-            .map_err(|e| format!("policy: {e}"))?;
+        let p = policy_params(c, &policy).map_err(|e| format!("policy: {e}"))?;
+        policy.set_params(&p).map_err(|e| format!("policy: {e}"))?;
         let mut value = self.trpo.value.clone();
-        value
-            .set_params(t("value")?)
-            .map_err(|e| format!("value: {e}"))?;
-        let (vm, vv) = (t("value_adam_m")?, t("value_adam_v")?);
+        let p = mlp_params(c, VALUE, value.sizes()).map_err(|e| format!("value: {e}"))?;
+        value.set_params(&p).map_err(|e| format!("value: {e}"))?;
+        let (vm, vv) = (t("adam.value.m")?, t("adam.value.v")?);
         if vm.len() != value.num_params() || vv.len() != value.num_params() {
             return Err("value Adam state has the wrong length".into());
         }
@@ -730,7 +746,8 @@ impl<S: Service> Learner<S> {
             let obs_stats = serde_json::from_value(a["obs_stats"].clone())
                 .map_err(|e| format!("algo_state.obs_stats: {e}"))?;
             st.obs_stats = obs_stats;
-            for (i, (name, p, adam)) in [
+            let sizes = gan.networks().map(|(_, net)| net.sizes().to_vec());
+            for (i, ((name, p, adam), sizes)) in [
                 ("feature", &mut st.feature, &mut st.adam_feature),
                 ("generator", &mut st.generator, &mut st.adam_generator),
                 (
@@ -740,11 +757,13 @@ impl<S: Service> Learner<S> {
                 ),
             ]
             .into_iter()
+            .zip(sizes)
             .enumerate()
             {
-                *p = t(&format!("gan/{name}"))?.to_vec();
-                adam.m = t(&format!("gan/{name}_adam_m"))?.to_vec();
-                adam.v = t(&format!("gan/{name}_adam_v"))?.to_vec();
+                *p = mlp_params(c, &format!("gan.{name}"), &sizes)
+                    .map_err(|e| format!("gan.{name}: {e}"))?;
+                adam.m = t(&format!("adam.gan.{name}.m"))?.to_vec();
+                adam.v = t(&format!("adam.gan.{name}.v"))?.to_vec();
                 adam.t = *ts.get(i).ok_or("algo_state.adam_t too short")?;
             }
             gan.load_state(st)?;
@@ -929,10 +948,6 @@ pub fn guarded_update(
         return restore(trpo, algo, "non-finite network parameters".into());
     }
     Guarded::Applied(stats, metrics)
-}
-
-fn flat(name: &str, data: Vec<f32>) -> Tensor {
-    Tensor::new(name, vec![data.len()], data)
 }
 
 /// Deterministic evaluation of GAMA-PA's adapted policy (as [`evaluate`] for a policy).

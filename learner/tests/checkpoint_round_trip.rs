@@ -1,0 +1,109 @@
+//! `Learner::checkpoint` and the restore behind `Learner::resume_from_newest` are inverses:
+//! a learner of another seed that resumes from a checkpoint writes back exactly that
+//! checkpoint's tensors and state (every network per layer, `policy.log_std`, the Adam
+//! moments, DAIL-GAN's F, G, D and their optimisers), and a checkpoint of the flat layout of
+//! format version 1 is refused with a message that says so.
+
+use std::path::{Path, PathBuf};
+
+use dail_common::checkpoint::Tensor;
+use dail_common::config::Config;
+use dail_common::transport::InProcess;
+use dail_learner::learner::Learner;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dail-ckpt-rt-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A DAIL-GAN learner on acrobot-pendulum (a Gaussian policy) with seed `seed`.
+fn learner(seed: u64, dir: &Path) -> Learner<InProcess> {
+    let mut cfg = Config::for_task_algo("acrobot-pendulum", "dail-gan").unwrap();
+    cfg.seed = seed;
+    cfg.demos.expert = format!("{}/../demos/acrobot.npz", env!("CARGO_MANIFEST_DIR"));
+    let id = format!("ckpt-rt-{seed}-{}", std::process::id());
+    Learner::<InProcess>::new(cfg, dir, &id).unwrap()
+}
+
+/// Every value of `t` moved by an amount that depends on its name and index, so that no
+/// tensor equals its fresh-network value or another's.
+fn perturbed(t: &Tensor) -> Tensor {
+    let salt = t.name.bytes().map(f32::from).sum::<f32>() * 1e-4;
+    let data = t
+        .data
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v + salt + 1e-3 * (i % 97) as f32)
+        .map(|v| if t.name.ends_with(".v") { v.abs() } else { v })
+        .collect();
+    Tensor::new(t.name.clone(), t.shape.clone(), data)
+}
+
+#[test]
+fn a_resumed_learner_writes_back_the_checkpoint_it_read() {
+    let a_dir = scratch("a");
+    let a = learner(0, &a_dir);
+    let mut ck = a.checkpoint();
+    let names: Vec<&str> = ck.tensors.iter().map(|t| t.name.as_str()).collect();
+    for want in [
+        "policy.0.weight",
+        "policy.4.bias",
+        "policy.log_std",
+        "value.0.weight",
+        "adam.value.m",
+        "gan.feature.0.weight",
+        "gan.generator.2.bias",
+        "gan.discriminator.0.weight",
+        "adam.gan.discriminator.v",
+    ] {
+        assert!(names.contains(&want), "no {want} among {names:?}");
+    }
+    assert_eq!(ck.meta["nets"]["policy"]["activation"], "tanh");
+    assert_eq!(ck.meta["policy"]["head"]["kind"], "gaussian");
+    assert_eq!(ck.meta["policy"]["head"]["low"], serde_json::json!([-2.0]));
+    assert_eq!(ck.meta["policy"]["obs_normalizer"]["enabled"], true);
+
+    ck.tensors = ck.tensors.iter().map(perturbed).collect();
+    ck.update = 7;
+    ck.policy_version = 7;
+    ck.meta["counters"]["updates"] = 7.into();
+    ck.meta["value_adam_t"] = 7.into();
+    ck.meta["algo_state"]["adam_t"] = serde_json::json!([3, 4, 5]);
+    let b_dir = scratch("b");
+    ck.write(&b_dir.join("checkpoints"), 0).unwrap();
+
+    let mut b = learner(1, &b_dir);
+    assert_ne!(
+        b.checkpoint().tensors,
+        ck.tensors,
+        "seeds 0 and 1 start alike"
+    );
+    assert_eq!(b.resume_from_newest().unwrap(), 7);
+    let back = b.checkpoint();
+    assert_eq!(back.tensors, ck.tensors);
+    for key in [
+        "nets",
+        "policy",
+        "counters",
+        "value_adam_t",
+        "normalizer",
+        "algo_state",
+    ] {
+        assert_eq!(back.meta[key], ck.meta[key], "meta `{key}`");
+    }
+
+    // The flat layout of format version 1: one tensor per network.
+    let c_dir = scratch("c");
+    let mut old = ck.clone();
+    old.tensors = vec![Tensor::new("policy", vec![3], vec![0.0; 3])];
+    old.write(&c_dir.join("checkpoints"), 0).unwrap();
+    let mut c = learner(2, &c_dir);
+    let e = c.resume_from_newest().unwrap_err().to_string();
+    assert!(e.contains("flat-tensor layout of an earlier build"), "{e}");
+    assert!(e.contains("ckpt-00000007.safetensors"), "{e}");
+    for d in [a_dir, b_dir, c_dir] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
