@@ -84,8 +84,15 @@ pub struct ObsNormalizer {
     pub mean: Vec<f32>,
     /// Per-dimension variance.
     pub var: Vec<f32>,
-    /// Clip bound after normalisation (∞ disables clipping).
+    /// Clip bound after normalisation (∞ disables clipping). JSON has no ∞: serde_json writes
+    /// it as `null`, which reads back as ∞.
+    #[serde(deserialize_with = "clip_or_infinity")]
     pub clip: f32,
+}
+
+/// A clip bound: a number, or `null` for ∞ (what serde_json writes for a non-finite float).
+fn clip_or_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
 }
 
 impl ObsNormalizer {
@@ -179,5 +186,21 @@ mod tests {
         let id = rms.snapshot(10.0, false);
         id.apply(&[3.0], &mut out);
         assert!((out[0] - 3.0).abs() < 1e-6);
+    }
+
+    /// The identity's infinite clip goes through JSON (as `null`) and comes back.
+    #[test]
+    fn json_round_trip_keeps_an_infinite_clip() {
+        for n in [
+            ObsNormalizer::identity(2),
+            RunningMeanStd::new(2).snapshot(5.0, true),
+        ] {
+            let text = serde_json::to_string(&n).unwrap();
+            let back: ObsNormalizer = serde_json::from_str(&text).unwrap();
+            assert_eq!(back, n, "{text}");
+        }
+        assert!(serde_json::to_string(&ObsNormalizer::identity(1))
+            .unwrap()
+            .contains("\"clip\":null"));
     }
 }
