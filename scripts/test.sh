@@ -2,13 +2,15 @@
 # The whole test suite, with every set-up step it needs, on a fresh machine:
 #   scripts/test.sh
 # Fetches the MuJoCo library and the Adroit models if they are not there yet
-# (scripts/setup_mujoco.sh; a no-op once done), builds the `dail` binary (the integration tests
-# launch it as learner and actor processes), then runs every unit and integration test in release
-# mode, and ends with one totals line.
+# (scripts/setup_mujoco.sh; a no-op once done), installs the pinned Python packages that some
+# tests run into .venv/ (scripts/setup_python.sh; a no-op once done), builds the `dail` binary
+# (the integration tests launch it as learner and actor processes), then runs every unit and
+# integration test in release mode, and ends with one totals line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 ./scripts/setup_mujoco.sh
+./scripts/setup_python.sh
 cargo build --release --locked -p dail-launch
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT

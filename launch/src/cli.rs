@@ -41,6 +41,18 @@ pub enum Command {
         after_help = "Examples:\n  dail eval --run runs/cp0\n  dail eval --run runs/cp0 --episodes 100 --json"
     )]
     Eval(EvalArgs),
+    /// Print a saved policy's deterministic actions for given observations, one JSON line each.
+    ///
+    /// From a checkpoint file alone (its tensors and metadata, as a PyTorch user loads them) or
+    /// from a run's final policy. Discrete actions: {"logits": [...], "action": K}, K the argmax;
+    /// continuous: {"mean": [...], "action": [...]}, the mean as the network outputs it and the
+    /// action clipped to the action bounds, as the environment executes it. Observations are
+    /// raw (the policy's normaliser is applied), as a JSON array, an array of arrays, or with
+    /// --obs-file one array per line.
+    #[command(
+        after_help = "Examples:\n  dail act --checkpoint runs/cp0/checkpoints/ckpt-00000012.safetensors --obs '[0.01, 0.2, -0.03, -0.3]'\n  dail act --run runs/pd0 --obs '[[1, 0, 0], [0, 1, 0.5]]'\n  dail act --run runs/pd0 --obs-file obs.jsonl > actions.jsonl"
+    )]
+    Act(ActArgs),
     /// Plot learning curves of runs, or one run's behaviour beside its expert demonstration.
     ///
     /// Learning curves (a 1280×480 PNG): the evaluation return (left) and the training episodes'
@@ -243,6 +255,25 @@ pub struct EvalArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Arguments of `dail act`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("policy").required(true).args(["checkpoint", "run"])))]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["obs", "obs_file"])))]
+pub struct ActArgs {
+    /// A checkpoint file (`RUN/checkpoints/ckpt-UPDATE.safetensors`).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// A run directory: its final policy (final_policy.json with its config.toml).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Observations as JSON: one array of numbers, or an array of such arrays.
+    #[arg(long, allow_hyphen_values = true)]
+    pub obs: Option<String>,
+    /// A file of observations: as --obs, or one JSON array per line.
+    #[arg(long)]
+    pub obs_file: Option<PathBuf>,
 }
 
 /// Arguments of `dail env replay`.

@@ -1,6 +1,7 @@
 //! `dail`: the command-line entry point. It parses arguments, resolves the run configuration
 //! and starts the learner and actor processes (itself, re-executed in a hidden role).
 
+mod act;
 mod bench;
 mod bench_learner;
 mod cli;
@@ -50,6 +51,7 @@ fn main() -> ExitCode {
         Command::Resume(a) => supervisor::resume(a),
         Command::Scale(a) => supervisor::scale(a),
         Command::Eval(a) => roles::eval(a),
+        Command::Act(a) => act::act(a),
         Command::Plot(a) => plot::plot(a),
         Command::Render(a) => plot::frames(a),
         Command::Config(a) => configs::config(a),

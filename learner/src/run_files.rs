@@ -117,6 +117,12 @@ fn csv_quote(s: &str) -> String {
 }
 
 /// A saved policy: flat parameters and the observation normaliser it is used with.
+///
+/// `params` is the concatenation, in this order, of the tensors a checkpoint holds the policy
+/// in ([`dail_common::torch_names`]): `policy.0.weight` (row-major `[out, in]`),
+/// `policy.0.bias`, `policy.2.weight`, …, then `policy.log_std` (Gaussian policies); the layer
+/// sizes and activation are the run's `[policy]` config. The checkpoints carry them, and the
+/// action head, in their own metadata.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SavedPolicy {
     /// Policy version.

@@ -93,12 +93,13 @@ fn checkpoint_of_a_newer_format_is_refused() {
     let run = trained_run("ckpt-newer", "cartpole");
     let p = ckpt(&run, 4);
     let mut bytes = std::fs::read(&p).unwrap();
-    let key = b"\"format_version\":\"1\"";
+    let key = b"\"format_version\":\"";
     let at = bytes
         .windows(key.len())
         .position(|w| w == key)
         .expect("format_version in header");
-    bytes[at + key.len() - 2] = b'9';
+    assert!(bytes[at + key.len()].is_ascii_digit() && bytes[at + key.len() + 1] == b'"');
+    bytes[at + key.len()] = b'9';
     std::fs::write(&p, bytes).unwrap();
     assert_one_line_error(&resume(&run), &["ckpt-00000004", "9"]);
 }

@@ -10,4 +10,5 @@ mod isolation;
 mod outputs;
 mod progress;
 mod scaling;
+mod torch_checkpoint;
 mod train;
