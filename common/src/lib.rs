@@ -14,7 +14,9 @@
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products;
 //! - [`eval_result`]: evaluation episodes' outcomes and their summary;
 //! - [`env_spec`]: the environment registry (ids, shapes, action spaces, time limits);
-//! - [`seeding`]: the run's random streams, functions of (seed, owner, purpose, index).
+//! - [`seeding`]: the run's random streams, functions of (seed, owner, purpose, index);
+//! - [`torch_names`]: checkpoint networks named as `torch.nn.Sequential` names them, and the
+//!   metadata that rebuilds the policy without this code base.
 pub mod adapted_policy;
 pub mod checkpoint;
 pub mod config;
@@ -30,6 +32,7 @@ pub mod nn;
 pub mod normalizer;
 pub mod policy;
 pub mod seeding;
+pub mod torch_names;
 pub mod transport;
 pub mod wire;
 
