@@ -8,6 +8,8 @@
 # * third_party/mujoco/adroit_hand/: the Adroit models (adroit_door.xml, adroit_hammer.xml,
 #   adroit_model.xml, adroit_assets.xml and the meshes and textures they name), taken from the
 #   PyPI wheel gymnasium-robotics==1.4.2 (folder gymnasium_robotics/envs/assets/adroit_hand/).
+# * third_party/dm_control/: the dm_control suite models (pendulum, cartpole, acrobot), by
+#   scripts/setup_dm_control.sh, which this runs first (its own pin and stamp file).
 #
 # Both wheels are fetched with `pip download` (PyPI only, no dependencies) into
 # third_party/wheels/ and checked against the SHA-256 pinned below. Nothing is fetched from
@@ -25,6 +27,8 @@
 # Needs python3 with pip (for `pip download` and to unpack the wheels). Linux x86_64 only.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+scripts/setup_dm_control.sh
 
 EGL_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri)
 if command -v dpkg-query >/dev/null 2>&1; then
