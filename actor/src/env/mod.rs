@@ -28,10 +28,17 @@
 //! The Adroit tasks run MuJoCo 3.17.0; they match gymnasium-robotics 1.4.2 except for the sign of
 //! one reward term (see [`adroit`]), and report a per-step success flag
 //! ([`Env::info_success`]).
+//!
+//! The dm_control suite's swing-up tasks `dm_control/pendulum-swingup-v0`,
+//! `dm_control/cartpole-swingup-v0` and `dm_control/acrobot-swingup-v0` (the ids Gymnasium
+//! registers through Shimmy) run on the same MuJoCo and match dm_control 1.0.50 (see [`dmc`]);
+//! [`make_env`] builds them too. What the MuJoCo envs share is in `env/mujoco.rs`.
 
 pub mod acrobot;
 pub mod adroit;
 pub mod cartpole;
+pub mod dmc;
+mod mujoco;
 pub mod pendulum;
 pub mod replay;
 
@@ -98,18 +105,18 @@ pub struct StepResult {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     /// `make_env` / `env_spec` got an ID that is not in [`ENV_IDS`].
-    #[error(
-        "unknown environment '{0}' (expected one of CartPole-v1, Acrobot-v1, Pendulum-v1, \
-         AdroitHandDoor-v1, AdroitHandHammer-v1)"
-    )]
+    #[error("unknown environment '{0}' (expected one of {ids})", ids = ENV_IDS.join(", "))]
     UnknownEnv(String),
-    /// The Adroit model files are not where they are looked for (see [`adroit::assets_dir`]).
-    #[error("{env}: model file {path} not found: run scripts/setup_mujoco.sh (or set DAIL_ADROIT_ASSETS to the adroit_hand folder)")]
+    /// A MuJoCo env's model files are not where they are looked for (see
+    /// [`adroit::assets_dir`], [`dmc::assets_dir`]).
+    #[error("{env}: model file {path} not found: run scripts/setup_mujoco.sh (or set {var} to the folder that holds it)")]
     MissingAssets {
         /// Environment ID.
         env: &'static str,
         /// The file looked for.
         path: String,
+        /// The environment variable that names the folder.
+        var: &'static str,
     },
     /// MuJoCo could not load or set up the model.
     #[error("{env}: MuJoCo model: {msg}")]
@@ -255,12 +262,15 @@ pub(crate) fn check_snapshot(spec: &EnvSpec, snap: &[f64], extra: usize) -> Resu
 }
 
 /// Gym IDs accepted by `make_env`.
-pub const ENV_IDS: [&str; 5] = [
+pub const ENV_IDS: [&str; 8] = [
     "CartPole-v1",
     "Acrobot-v1",
     "Pendulum-v1",
     "AdroitHandDoor-v1",
     "AdroitHandHammer-v1",
+    dmc::pendulum::ID,
+    dmc::cartpole::ID,
+    dmc::acrobot::ID,
 ];
 
 /// Builds the environment registered under `id` (one of [`ENV_IDS`]) in its nominal domain. It
@@ -272,8 +282,8 @@ pub fn make_env(id: &str) -> Result<Box<dyn Env>, EnvError> {
 
 /// [`make_env`] in a shifted domain: `domain` sets physical parameters of the Adroit tasks (the
 /// DAIL-GAN learner domains: Door panel friction, Hammer mass). A shift that does not apply to
-/// `id` (any shift for the classic-control envs, the Door field for Hammer and the other way
-/// round) is [`EnvError::BadDomain`].
+/// `id` (any shift for the classic-control and dm_control envs, the Door field for Hammer and
+/// the other way round) is [`EnvError::BadDomain`].
 pub fn make_env_with(id: &str, domain: &AdroitDomain) -> Result<Box<dyn Env>, EnvError> {
     let classic = |env: Box<dyn Env>| {
         if domain.is_nominal() {
@@ -291,6 +301,9 @@ pub fn make_env_with(id: &str, domain: &AdroitDomain) -> Result<Box<dyn Env>, En
         pendulum::ID => classic(Box::<pendulum::Pendulum>::default()),
         adroit::door::ID => Ok(Box::new(adroit::door::Door::new(domain)?)),
         adroit::hammer::ID => Ok(Box::new(adroit::hammer::Hammer::new(domain)?)),
+        dmc::pendulum::ID => classic(Box::new(dmc::pendulum::SwingUp::new()?)),
+        dmc::cartpole::ID => classic(Box::new(dmc::cartpole::SwingUp::new()?)),
+        dmc::acrobot::ID => classic(Box::new(dmc::acrobot::SwingUp::new()?)),
         _ => Err(EnvError::UnknownEnv(id.to_string())),
     }
 }
@@ -303,6 +316,9 @@ pub fn env_spec(id: &str) -> Result<EnvSpec, EnvError> {
         pendulum::ID => Ok(pendulum::spec()),
         adroit::door::ID => Ok(adroit::door::spec()),
         adroit::hammer::ID => Ok(adroit::hammer::spec()),
+        dmc::pendulum::ID => Ok(dmc::pendulum::spec()),
+        dmc::cartpole::ID => Ok(dmc::cartpole::spec()),
+        dmc::acrobot::ID => Ok(dmc::acrobot::spec()),
         _ => Err(EnvError::UnknownEnv(id.to_string())),
     }
 }
@@ -455,7 +471,8 @@ mod tests {
         assert_eq!(
             err.to_string(),
             "unknown environment 'MountainCar-v0' (expected one of CartPole-v1, Acrobot-v1, \
-             Pendulum-v1, AdroitHandDoor-v1, AdroitHandHammer-v1)"
+             Pendulum-v1, AdroitHandDoor-v1, AdroitHandHammer-v1, dm_control/pendulum-swingup-v0, \
+             dm_control/cartpole-swingup-v0, dm_control/acrobot-swingup-v0)"
         );
         assert!(matches!(
             env_spec("cartpole-v1"),

@@ -53,8 +53,7 @@ pub mod door;
 pub mod hammer;
 pub mod render;
 
-use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
+use std::path::PathBuf;
 
 use mujoco_rs::mujoco_c::{mj_forward, mj_resetData, mj_rnePostConstraint, mj_step};
 use mujoco_rs::prelude::{MjData, MjModel, MjtObjBase, MjtState};
@@ -188,43 +187,6 @@ pub trait Task: sealed::Sealed + Send + Sized + 'static {
     fn flipped_distance(&self, data: &MjData<Box<MjModel>>) -> f64;
 }
 
-/// A compiled model per MJCF file, compiled once per process (compiling the meshes takes a while);
-/// envs get copies.
-fn base_model(xml: &'static str, env: &'static str) -> Result<MjModel, EnvError> {
-    static CACHE: OnceLock<Mutex<Vec<(&'static str, MjModel)>>> = OnceLock::new();
-    let mut cache = CACHE
-        .get_or_init(|| Mutex::new(Vec::new()))
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
-    static LOG_HOOK: std::sync::Once = std::sync::Once::new();
-    // SAFETY: every use of MuJoCo in this process goes through this module, and the first one
-    // is this call, made under the cache lock before any model exists: no other thread uses
-    // MuJoCo while the hook is installed.
-    LOG_HOOK.call_once(|| unsafe { mujoco_rs::prelude::install_logging_hook() });
-    if let Some((_, m)) = cache.iter().find(|(x, _)| *x == xml) {
-        return Ok(m.clone());
-    }
-    let model = compile(&assets_dir(), xml, env)?;
-    let copy = model.clone();
-    cache.push((xml, model));
-    Ok(copy)
-}
-
-/// Compiles `dir/xml`.
-fn compile(dir: &Path, xml: &str, env: &'static str) -> Result<MjModel, EnvError> {
-    let path = dir.join(xml);
-    if !path.is_file() {
-        return Err(EnvError::MissingAssets {
-            env,
-            path: path.display().to_string(),
-        });
-    }
-    MjModel::from_xml(&path).map_err(|e| EnvError::ModelLoad {
-        env,
-        msg: format!("{}: {e}", path.display()).replace(['\n', '\r'], " "),
-    })
-}
-
 /// Id of the object `name` of kind `kind` in `model`, or an error naming it.
 fn id_of(
     model: &MjModel,
@@ -349,7 +311,13 @@ impl<T: Task> Adroit<T> {
     /// process). Errors when the files are missing, the model does not load, or `domain` sets a
     /// parameter of the other task or an invalid value.
     pub fn new(domain: &AdroitDomain) -> Result<Self, EnvError> {
-        let mut model = Box::new(base_model(T::XML, T::ID)?);
+        // Compiled once per process (the meshes take a while), copied after.
+        let mut model = Box::new(super::mujoco::model(
+            &assets_dir(),
+            T::XML,
+            T::ID,
+            ASSETS_ENV_VAR,
+        )?);
         apply_actuator_overrides(&mut model, T::ID)?;
         let task = T::new(&mut model, domain)?;
         let moved_body = id_of(&model, MjtObjBase::mjOBJ_BODY, T::MOVED_BODY, T::ID)?;
@@ -584,31 +552,6 @@ mod tests {
         }
         assert_eq!(np_sum(x.iter().copied()).to_bits(), want.to_bits());
         assert_eq!(np_sum([1.0, 2.0, 3.0].into_iter()), 6.0);
-    }
-
-    #[test]
-    fn missing_model_files_name_the_setup_script() {
-        let err = compile(
-            Path::new("/nonexistent/adroit_hand"),
-            "adroit_door.xml",
-            door::ID,
-        )
-        .unwrap_err();
-        assert!(matches!(err, EnvError::MissingAssets { .. }));
-        let msg = err.to_string();
-        assert!(msg.contains("run scripts/setup_mujoco.sh"), "{msg}");
-        assert!(!msg.contains('\n'));
-    }
-
-    #[test]
-    fn a_broken_model_file_is_a_load_error() {
-        let dir = std::env::temp_dir().join(format!("dail-adroit-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("bad.xml"), "<mujoco><worldbody><geom/></mujoco>").unwrap();
-        let err = compile(&dir, "bad.xml", door::ID).unwrap_err();
-        std::fs::remove_dir_all(&dir).unwrap();
-        assert!(matches!(err, EnvError::ModelLoad { .. }), "{err}");
-        assert!(!err.to_string().contains('\n'), "{err}");
     }
 
     #[test]
