@@ -248,10 +248,13 @@ pub struct EvalArgs {
 /// Arguments of `dail env replay`.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// Gymnasium id: CartPole-v1, Acrobot-v1 or Pendulum-v1.
+    /// Gymnasium id: CartPole-v1, Acrobot-v1, Pendulum-v1, AdroitHandDoor-v1,
+    /// AdroitHandHammer-v1, dm_control/pendulum-swingup-v0, dm_control/cartpole-swingup-v0 or
+    /// dm_control/acrobot-swingup-v0.
     #[arg(long)]
     pub env: String,
-    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`).
+    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`; the MuJoCo
+    /// envs: qpos then qvel, the Adroit ones then the position of the body their reset moves).
     #[arg(long, allow_hyphen_values = true)]
     pub init_state: String,
     /// File with one JSON action per line.

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{run_dail, scratch, show};
+use dail_tests::{dail_bin, run_dail, scratch, show};
 
 #[test]
 fn cartpole_replay_prints_json_steps_until_termination() {
@@ -71,4 +71,120 @@ fn pendulum_replay_runs_to_truncation() {
     let last: serde_json::Value = serde_json::from_str(lines[199]).unwrap();
     assert_eq!(last["truncated"], serde_json::Value::Bool(true));
     assert_eq!(last["terminated"], serde_json::Value::Bool(false));
+}
+
+/// `dail env replay` on every trajectory of the dm_control references
+/// (`actor/tests/data/dmc/`, recorded with dm_control 1.0.50 by `scripts/dmc_reference.py`):
+/// the initial state as qpos ++ qvel, the actions as a file of float32 values; every step's
+/// observation must equal dm_control's (rounded to float32), its reward within 1e-9, the flags
+/// exactly, and the output must end at the truncating step.
+#[test]
+fn dm_control_replays_match_the_references() {
+    use ndarray::{Array1, Array2};
+    use ndarray_npy::NpzReader;
+
+    let data = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../actor/tests/data/dmc");
+    let dir = scratch("replay-dmc");
+    for domain in ["pendulum", "cartpole", "acrobot"] {
+        let id = format!("dm_control/{domain}-swingup-v0");
+        let path = data.join(format!("{domain}.npz"));
+        let file = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut npz = NpzReader::new(file).unwrap();
+        let starts: Array1<i64> = npz.by_name("starts").unwrap();
+        let lengths: Array1<i64> = npz.by_name("lengths").unwrap();
+        let init_state: Array2<f64> = npz.by_name("init_state").unwrap();
+        let actions: Array2<f32> = npz.by_name("actions").unwrap();
+        let obs: Array2<f32> = npz.by_name("obs").unwrap();
+        let reward: Array1<f64> = npz.by_name("reward").unwrap();
+        let terminated: Array1<u8> = npz.by_name("terminated").unwrap();
+        let truncated: Array1<u8> = npz.by_name("truncated").unwrap();
+        let (mut steps, mut max_reward_dev) = (0, 0.0f64);
+        for t in 0..starts.len() {
+            let (s0, n) = (starts[t] as usize, lengths[t] as usize);
+            // Each f32 written as the f64 it equals: parsed back, it is that f32 exactly.
+            let mut text: String = (s0..s0 + n)
+                .map(|r| format!("[{}]\n", f64::from(actions[[r, 0]])))
+                .collect();
+            // After the truncating step, further actions are ignored.
+            text.push_str("[0.5]\n[0.5]\n");
+            let acts = dir.join(format!("{domain}-{t}.txt"));
+            std::fs::write(&acts, text).unwrap();
+            let state: Vec<String> = init_state.row(t).iter().map(|v| v.to_string()).collect();
+            let stdout = replay_to_file(
+                &[
+                    "env",
+                    "replay",
+                    "--env",
+                    &id,
+                    "--init-state",
+                    &format!("[{}]", state.join(", ")),
+                    "--actions",
+                    acts.to_str().unwrap(),
+                ],
+                &dir.join(format!("{domain}-{t}.jsonl")),
+            );
+            let records: Vec<serde_json::Value> = stdout
+                .lines()
+                .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+                .collect();
+            let ended = truncated[s0 + n - 1] != 0;
+            let want_len = if ended { n } else { n + 2 };
+            assert_eq!(records.len(), want_len, "{id} trajectory {t}");
+            for (k, rec) in records.iter().take(n).enumerate() {
+                let row = s0 + k;
+                let got: Vec<f32> = rec["obs"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap() as f32)
+                    .collect();
+                assert_eq!(got, obs.row(row).to_vec(), "{id} trajectory {t} step {k}");
+                let dev = (rec["reward"].as_f64().unwrap() - reward[row]).abs();
+                assert!(
+                    dev <= 1e-9,
+                    "{id} trajectory {t} step {k}: {rec} vs {}",
+                    reward[row]
+                );
+                max_reward_dev = max_reward_dev.max(dev);
+                assert_eq!(rec["terminated"], terminated[row] != 0);
+                assert_eq!(rec["truncated"], truncated[row] != 0);
+            }
+            steps += n;
+        }
+        assert!(steps >= 2700, "{id}: {steps} steps");
+        eprintln!("{id}: {steps} steps replayed, max |reward dev| {max_reward_dev:e}");
+    }
+}
+
+/// Runs `dail ARGS` with stdout going to `out` (a 1000-step replay prints more than a pipe holds
+/// while `run_dail` waits) under a 60 s watchdog; returns what it printed, panicking with its
+/// stderr unless it succeeds.
+fn replay_to_file(args: &[&str], out: &std::path::Path) -> String {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(dail_bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(out).unwrap())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn dail");
+    let t0 = std::time::Instant::now();
+    while child.try_wait().expect("try_wait").is_none() {
+        if t0.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!(
+                "watchdog: `dail {}` still running after 60 s",
+                args.join(" ")
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let done = child.wait_with_output().expect("output");
+    assert!(
+        done.status.success(),
+        "`dail {}` failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&done.stderr)
+    );
+    std::fs::read_to_string(out).unwrap()
 }
