@@ -10,6 +10,11 @@ sb3-contrib, imitation from PyPI) and measures, on the same machine and in one r
 * GAIL on CartPole-v1 (475) from the same 20 demonstrations (`demos/cartpole.npz`): `dail train
   --algo gail` against imitation's GAIL with its documented PPO learner.
 
+`--dmc` measures only the dm_control suite envs instead (`dail bench --only env/dm_control/`
+against the same loop in dm_control 1.0.50, alternated `--dmc-reps` times), in the venv of
+`scripts/dmc_reference.py` (.venv-dmc, which it creates when dm_control is missing); results go
+to `--out` as `dmc.json` and `dmc.md`.
+
 Both sides use one rule: every ~5,000 env steps, 20 deterministic episodes; the run stops the
 first time their mean reaches the threshold (imitation's GAIL is evaluated after each of its
 rounds instead, which are longer). Reported: env steps and wall seconds to the threshold, and
@@ -274,7 +279,12 @@ def main():
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "peer")
     p.add_argument("--torch-threads", type=int, default=os.cpu_count() or 1,
                    help="torch's intra-op threads (dail's learner uses one per core)")
+    p.add_argument("--dmc", action="store_true",
+                   help="only the dm_control env step rates (see the docstring)")
+    p.add_argument("--dmc-reps", type=int, default=3)
     a = p.parse_args()
+    if a.dmc:
+        return dmc_env_steps(a)
     a.out.mkdir(parents=True, exist_ok=True)
     import torch
 
@@ -326,6 +336,86 @@ def main():
     md = markdown(res)
     (a.out / "peer.md").write_text(md)
     print(md)
+
+
+# ----------------------------------------------------------------------------- dm_control (--dmc)
+
+DMC_ENVS = ["dm_control/pendulum-swingup-v0", "dm_control/cartpole-swingup-v0",
+            "dm_control/acrobot-swingup-v0"]
+
+
+def theirs_dmc_steps_per_s(env_id, seconds):
+    """The loop of `dail bench`'s env lines in dm_control: `suite.load(domain, "swingup")`,
+    uniform random float32 actions in [-1, 1], a reset when an episode ends. Returns steps per
+    CPU second and per wall second."""
+    import numpy as np
+    from dm_control import suite
+
+    domain = env_id.split("/")[1].split("-")[0]
+    env = suite.load(domain, "swingup", task_kwargs={"random": 0})
+    env.reset()
+    actions = list(np.random.default_rng(0).uniform(-1.0, 1.0, size=(4096, 1)).astype(np.float32))
+    steps, t0, w0 = 0, time.process_time(), time.perf_counter()
+    while time.process_time() - t0 < seconds:
+        for a in actions:
+            if env.step(a).last():
+                env.reset()
+        steps += len(actions)
+    return steps / (time.process_time() - t0), steps / (time.perf_counter() - w0)
+
+
+def dmc_env_steps(a):
+    """`--dmc`: env steps/s per core of the dm_control envs, ours and dm_control's, alternated
+    `--dmc-reps` times in one run."""
+    try:
+        import dm_control  # noqa: F401
+    except ImportError:
+        py = ROOT / ".venv-dmc" / "bin" / "python"
+        subprocess.run([sys.executable, str(ROOT / "scripts" / "dmc_reference.py"), "--setup-only"],
+                       check=True)
+        os.execv(str(py), [str(py), str(Path(__file__).resolve()), *sys.argv[1:]])
+    from importlib.metadata import version
+
+    os.environ.setdefault("MUJOCO_GL", "disable")
+    a.out.mkdir(parents=True, exist_ok=True)
+    res = dict(load_before=load_avg(), reps=a.dmc_reps, rows={e: dict(ours=[], theirs=[])
+                                                              for e in DMC_ENVS})
+    for rep in range(a.dmc_reps):
+        log(f"dm_control env step rates, repetition {rep + 1} of {a.dmc_reps}")
+        lines = subprocess.run([a.dail, "bench", "--only", "env/dm_control/", "--seconds", "2"],
+                               check=True, cwd=ROOT, capture_output=True, text=True).stdout
+        for line in lines.splitlines():
+            r = json.loads(line)
+            env_id = r["bench"].split("/", 1)[1]
+            res["rows"][env_id]["ours"].append((r["steps_per_cpu_s"], r["steps_per_s"]))
+        for env_id in DMC_ENVS:
+            res["rows"][env_id]["theirs"].append(theirs_dmc_steps_per_s(env_id, 2.0))
+    res["load_after"] = load_avg()
+    res["versions"] = {k: version(k) for k in ("dm-control", "mujoco", "numpy")}
+    res["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                                   capture_output=True, text=True).stdout.strip()
+    md = [f"Commit {res['commit']}; dm-control {res['versions']['dm-control']}, mujoco "
+          f"{res['versions']['mujoco']}, numpy {res['versions']['numpy']}. Load (1-min average) "
+          f"before: {res['load_before']:.2f}, after: {res['load_after']:.2f}. Median (min–max) of "
+          f"{a.dmc_reps} alternated repetitions of 2 s each; per core = per second of the "
+          "measuring thread's (dail) or process' (Python) CPU time.\n",
+          "| env | dail steps/s per core | dm_control steps/s per core | ratio | dail steps/s "
+          "(wall) | dm_control steps/s (wall) |", "|---|---|---|---|---|---|"]
+
+    def med(xs):
+        return sorted(xs)[len(xs) // 2]
+
+    def cell(xs):
+        return f"{med(xs):,.0f} ({min(xs):,.0f}–{max(xs):,.0f})"
+
+    for env_id, r in res["rows"].items():
+        o_cpu, o_wall = [x[0] for x in r["ours"]], [x[1] for x in r["ours"]]
+        t_cpu, t_wall = [x[0] for x in r["theirs"]], [x[1] for x in r["theirs"]]
+        md.append(f"| {env_id} | {cell(o_cpu)} | {cell(t_cpu)} | {med(o_cpu) / med(t_cpu):.1f}× "
+                  f"| {cell(o_wall)} | {cell(t_wall)} |")
+    (a.out / "dmc.json").write_text(json.dumps(res, indent=2) + "\n")
+    (a.out / "dmc.md").write_text("\n".join(md) + "\n")
+    print("\n".join(md))
 
 
 if __name__ == "__main__":

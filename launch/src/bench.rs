@@ -1,8 +1,9 @@
 //! `dail bench`: throughput benchmarks (not timed tests). Prints one JSON object per line.
 //!
 //! - `env/<id>`: raw environment steps per second on one core (uniform random actions), for every
-//!   id of `ENV_IDS` (the Adroit tasks included), per second of wall time (`steps_per_s`) and of
-//!   the thread's CPU time (`steps_per_cpu_s`, the per-core figure on a busy machine);
+//!   id of `ENV_IDS` (the Adroit and dm_control tasks included), per second of wall time
+//!   (`steps_per_s`) and of the thread's CPU time (`steps_per_cpu_s`, the per-core figure on a
+//!   busy machine);
 //! - `rollout/<id>`: an actor's collection loop without transport — K env copies plus the
 //!   batched policy forward — steps per second on one core, for the envs that have a task;
 //! - `nn/policy_act/…`, `gan/train/…`, `trpo/update/…`: what the learner's parts cost
