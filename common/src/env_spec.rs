@@ -57,12 +57,15 @@ pub struct EnvSpec {
 }
 
 /// Every registered environment id, in the order help texts list them.
-pub const ENV_IDS: [&str; 5] = [
+pub const ENV_IDS: [&str; 8] = [
     "CartPole-v1",
     "Acrobot-v1",
     "Pendulum-v1",
     "AdroitHandDoor-v1",
     "AdroitHandHammer-v1",
+    "dm_control/pendulum-swingup-v0",
+    "dm_control/cartpole-swingup-v0",
+    "dm_control/acrobot-swingup-v0",
 ];
 
 /// An id that is not in [`ENV_IDS`].
@@ -106,6 +109,29 @@ pub fn env_spec(id: &str) -> Result<EnvSpec, UnknownEnv> {
             ActionSpace::unit_box(26),
             200,
             33 + 33 + 3,
+        ),
+        // dm_control swing-ups: 1000 steps, no termination, one actuator in [−1, 1]; state is
+        // qpos then qvel.
+        "dm_control/pendulum-swingup-v0" => spec(
+            "dm_control/pendulum-swingup-v0",
+            3,
+            ActionSpace::unit_box(1),
+            1000,
+            2,
+        ),
+        "dm_control/cartpole-swingup-v0" => spec(
+            "dm_control/cartpole-swingup-v0",
+            5,
+            ActionSpace::unit_box(1),
+            1000,
+            4,
+        ),
+        "dm_control/acrobot-swingup-v0" => spec(
+            "dm_control/acrobot-swingup-v0",
+            6,
+            ActionSpace::unit_box(1),
+            1000,
+            4,
         ),
         _ => return Err(UnknownEnv(id.to_string())),
     })

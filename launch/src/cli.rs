@@ -286,8 +286,8 @@ pub struct ReplayArgs {
     /// Physics to replay in.
     #[arg(long, value_enum, default_value_t = ReplayDomain::Nominal)]
     pub domain: ReplayDomain,
-    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`; for the
-    /// Adroit envs qpos, qvel and the randomised body position).
+    /// Initial physical state as a JSON array (Gymnasium's `env.unwrapped.state`; the MuJoCo
+    /// envs: qpos then qvel, the Adroit ones then the position of the body their reset moves).
     #[arg(long, allow_hyphen_values = true)]
     pub init_state: String,
     /// File with one JSON action per line.
