@@ -7,6 +7,7 @@ mod bench;
 mod checkpoints;
 mod cli_help;
 mod env_replay;
+mod evaluation;
 mod fault_injection;
 mod isolation;
 mod outputs;
