@@ -34,14 +34,18 @@ pub fn actor(a: ActorRoleArgs) -> Result<()> {
     let pct = |d: std::time::Duration| 100.0 * d.as_secs_f64() / stats.wall.as_secs_f64().max(1e-9);
     tracing::info!(
         "actor {} done: peak resident memory {:.1} MiB; {:.1} s wall: transport {:.3} ms ({:.2} %), \
-         env + policy {:.2} s ({:.1} %), the rest waiting for weights",
+         env + policy {:.2} s ({:.1} %), {} evaluation episodes {:.2} s ({:.1} %), the rest \
+         waiting for the learner",
         a.id,
         dail_learner::run_files::peak_rss_mib(),
         stats.wall.as_secs_f64(),
         1e3 * stats.transport.as_secs_f64(),
         pct(stats.transport),
         stats.collect.as_secs_f64(),
-        pct(stats.collect)
+        pct(stats.collect),
+        stats.eval_episodes,
+        stats.eval.as_secs_f64(),
+        pct(stats.eval)
     );
     Ok(())
 }
