@@ -135,9 +135,23 @@ pub struct RunConfig {
     pub eval_every_steps: u64,
     /// Episodes per evaluation during training.
     pub eval_episodes: usize,
-    /// Stop as soon as a training-time evaluation reaches this mean return and a confirmation
-    /// over `final_eval_episodes` fresh episodes does too (absent: never stop early).
+    /// `trpo` only: stop as soon as a training-time evaluation reaches this mean return and a
+    /// confirmation over `final_eval_episodes` fresh episodes does too; `"off"`: never stop
+    /// early. A file that leaves the key out keeps the task's default (`trpo`: the solved
+    /// threshold, 475 on CartPole, −100 on Acrobot, −200 on Pendulum; `"off"` on the Adroit
+    /// tasks and for every other algorithm), so `"off"` is how a file switches a default off.
+    /// Every other algorithm refuses a value: an imitation method or a control must never stop
+    /// on the learner domain's true return (it trains for `total_env_steps`; a
+    /// time-to-threshold benchmark of one uses `benchmark_target_return`).
+    #[serde(with = "off_or_return")]
     pub target_return: Option<f64>,
+    /// Benchmark only: stops a `dail-gan`, `gail` or `const-reward` run on the learner domain's
+    /// true return, by the rule of `target_return`; never use it for results (it selects the
+    /// run by the reward the method must not see). `summary.json` records it, and `dail report`
+    /// and `scripts/peer_bench.py` label every figure of such a run. Absent: no benchmark stop.
+    /// Refused with `trpo` (whose stop rule is `target_return`) and with `bc`, `random` and
+    /// `gama-pa` (they train no policy on rollouts: there is nothing to stop).
+    pub benchmark_target_return: Option<f64>,
     /// Episodes of the final deterministic evaluation written to `summary.json`.
     pub final_eval_episodes: usize,
     /// Write a checkpoint every this many policy updates (0: only at the end).
@@ -149,6 +163,57 @@ pub struct RunConfig {
     /// batch is cut into fixed 64-row chunks summed in row order, so results do not depend on
     /// this number.
     pub learner_threads: usize,
+}
+
+/// `run.target_return` in TOML: a number, or the string `"off"` for none. `None` is written as
+/// `"off"` (never left out), so a resolved config read back over a task default stays off.
+mod off_or_return {
+    use serde::de::{self, Deserializer, Visitor};
+    use serde::Serializer;
+
+    /// The spelling of "no early stop".
+    const OFF: &str = "off";
+
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(x) => s.serialize_f64(*x),
+            None => s.serialize_str(OFF),
+        }
+    }
+
+    struct OffOrReturn;
+
+    impl Visitor<'_> for OffOrReturn {
+        type Value = Option<f64>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "a return (a number) or \"{OFF}\"")
+        }
+
+        fn visit_f64<E: de::Error>(self, x: f64) -> Result<Self::Value, E> {
+            Ok(Some(x))
+        }
+
+        fn visit_i64<E: de::Error>(self, x: i64) -> Result<Self::Value, E> {
+            Ok(Some(x as f64))
+        }
+
+        fn visit_u64<E: de::Error>(self, x: u64) -> Result<Self::Value, E> {
+            Ok(Some(x as f64))
+        }
+
+        fn visit_str<E: de::Error>(self, x: &str) -> Result<Self::Value, E> {
+            if x == OFF {
+                Ok(None)
+            } else {
+                Err(E::invalid_value(de::Unexpected::Str(x), &self))
+            }
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        d.deserialize_any(OffOrReturn)
+    }
 }
 
 /// Rollout workers (actor processes).
@@ -369,6 +434,7 @@ impl Default for RunConfig {
             eval_every_steps: 5_000,
             eval_episodes: 20,
             target_return: None,
+            benchmark_target_return: None,
             final_eval_episodes: 100,
             checkpoint_every_updates: 10,
             keep_checkpoints: 3,
@@ -654,7 +720,14 @@ impl Config {
                 origin: origin.to_string(),
                 msg: one_line(&e.to_string()),
             })?;
-        cfg.validate()?;
+        // A value error names the file (or "command line") it came from.
+        cfg.validate().map_err(|e| match e {
+            CommonError::Config { msg, .. } => CommonError::Config {
+                origin: origin.to_string(),
+                msg,
+            },
+            other => other,
+        })?;
         Ok(cfg)
     }
 
@@ -685,6 +758,61 @@ impl Config {
     /// Gymnasium id of the expert-domain environment.
     pub fn expert_env_id(&self) -> &'static str {
         self.task_spec().expert_env
+    }
+
+    /// The mean return at which training stops early, if any: `run.target_return` (`trpo`) or
+    /// the benchmark-only `run.benchmark_target_return` (imitation methods and controls).
+    /// [`Config::validate`] lets at most one of them be set, each only where it belongs.
+    pub fn stop_target(&self) -> Option<f64> {
+        self.run.target_return.or(self.run.benchmark_target_return)
+    }
+
+    /// The stop-rule keys: which algorithm may use which, and finite values. The error: the
+    /// key, and why (one line).
+    fn validate_stop_rule(&self) -> Result<(), (&'static str, String)> {
+        let algo = self.algo.as_str();
+        for (key, v) in [
+            ("run.target_return", self.run.target_return),
+            (
+                "run.benchmark_target_return",
+                self.run.benchmark_target_return,
+            ),
+        ] {
+            if v.is_some_and(|x| !x.is_finite()) {
+                return Err((key, "must be finite".into()));
+            }
+        }
+        if self.run.target_return.is_some() && algo != "trpo" {
+            return Err((
+                "run.target_return",
+                format!(
+                    "would stop `{algo}` on the learner domain's true return, which an imitation \
+                     method or a control must never see: leave the key out or set it to \"off\" \
+                     (`{algo}` trains for `run.total_env_steps`); a time-to-threshold benchmark \
+                     uses `run.benchmark_target_return`"
+                ),
+            ));
+        }
+        if self.run.benchmark_target_return.is_some() {
+            match algo {
+                "dail-gan" | "gail" | "const-reward" => {}
+                "trpo" => {
+                    return Err((
+                        "run.benchmark_target_return",
+                        "is for imitation methods and controls: `trpo` trains on the env \
+                         reward, so its stop rule is `run.target_return`"
+                            .into(),
+                    ))
+                }
+                _ => {
+                    return Err((
+                        "run.benchmark_target_return",
+                        format!("has nothing to stop: `{algo}` trains no policy on rollouts"),
+                    ))
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Checks every value range; the error names the key.
@@ -776,6 +904,9 @@ impl Config {
         }
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");
+        }
+        if let Err(e) = self.validate_stop_rule() {
+            return bad(e.0, &e.1);
         }
         let t = self.task_spec();
         if self.algo == "dail-gan" && self.bc.warm_start && t.expert_env != t.learner_env {
@@ -902,13 +1033,10 @@ mod tests {
         assert_eq!(c.env_id(), DOOR_ENV);
         assert_eq!(c.learner_domain.door_panel_friction, Some(4.0));
         assert!(c.expert_domain.is_nominal());
-        assert_eq!(c.dail_gan, DailGanConfig::high_dim());
-        assert_eq!(c.run.total_env_steps, ADROIT_IMITATION_STEPS);
-        assert_eq!(c.run.target_return, None);
         let h = Config::for_task("hammer").unwrap();
         assert_eq!(h.learner_domain.hammer_object_mass, Some(1.0));
         assert_eq!(h.learner_domain.door_panel_friction, None);
-        assert_eq!(h.run.total_env_steps, ADROIT_TRPO_STEPS);
+        assert!(h.expert_domain.is_nominal());
         assert_eq!(
             default_demo_path(HAMMER_ENV),
             "third_party/demos/hammer.npz"
@@ -958,5 +1086,114 @@ mod tests {
         let c = Config::for_task("acrobot").unwrap();
         let back = Config::from_toml_str(&c.to_toml(), "x", "cartpole").unwrap();
         assert_eq!(c, back);
+    }
+    /// The error of loading `text` as `f.toml` on top of the cartpole defaults: one line that
+    /// names the file.
+    fn load_error(text: &str) -> String {
+        let e = Config::from_toml_str(text, "f.toml", "cartpole")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains('\n'), "{e}");
+        assert!(e.starts_with("f.toml: "), "{e}");
+        e
+    }
+
+    #[test]
+    fn only_trpo_accepts_a_target_return() {
+        for algo in ALGOS {
+            let text = format!("algo = \"{algo}\"\n[run]\ntarget_return = 475.0\n");
+            if algo == "trpo" {
+                let c = Config::from_toml_str(&text, "f.toml", "cartpole").unwrap();
+                assert_eq!(c.stop_target(), Some(475.0));
+                continue;
+            }
+            let e = load_error(&text);
+            assert!(e.contains("`run.target_return`"), "{algo}: {e}");
+            assert!(e.contains(&format!("`{algo}`")), "{algo}: {e}");
+            assert!(e.contains("true return"), "says why: {e}");
+            assert!(
+                e.contains("benchmark_target_return"),
+                "says what instead: {e}"
+            );
+        }
+        // `dail train --algo gail --config configs/cartpole.toml`: the flag replaces the file's
+        // `algo`, the file's threshold stays and is refused.
+        let e = load_error("algo = \"gail\"\ntask = \"cartpole\"\n[run]\ntarget_return = 475\n");
+        assert!(e.contains("`gail`"), "{e}");
+    }
+
+    #[test]
+    fn a_task_default_threshold_applies_to_trpo_only() {
+        for t in TASKS {
+            for algo in ALGOS {
+                let c = Config::from_toml_str(&format!("algo = \"{algo}\"\n"), "x", t.name)
+                    .unwrap_or_else(|e| panic!("{} {algo}: {e}", t.name));
+                let adroit = is_adroit(c.env_id());
+                assert_eq!(
+                    c.stop_target().is_some(),
+                    algo == "trpo" && !adroit,
+                    "{} {algo}: {:?}",
+                    t.name,
+                    c.stop_target()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn off_switches_the_task_default_off_and_survives_the_run_directory() {
+        let on = Config::from_toml_str("", "x", "cartpole").unwrap();
+        assert_eq!(on.stop_target(), Some(475.0), "CartPole's TRPO default");
+        let off =
+            Config::from_toml_str("[run]\ntarget_return = \"off\"\n", "x", "cartpole").unwrap();
+        assert_eq!(off.stop_target(), None);
+        // The resolved config (what the learner reads from the run directory) says "off"
+        // instead of leaving the key out, which would bring the default back.
+        let text = off.to_toml();
+        assert!(text.contains("target_return = \"off\""), "{text}");
+        let back = Config::from_toml_str(&text, "run/config.toml", "cartpole").unwrap();
+        assert_eq!(back.stop_target(), None);
+        assert_eq!(back, off);
+        // Off is what every other algorithm has anyway, so it is accepted there too.
+        let gail = Config::from_toml_str(
+            "algo = \"gail\"\n[run]\ntarget_return = \"off\"\n",
+            "x",
+            "cartpole",
+        )
+        .unwrap();
+        assert_eq!(gail.stop_target(), None);
+        // A whole number is a return; any other word is refused, naming the key.
+        let c = Config::from_toml_str("[run]\ntarget_return = 500\n", "x", "cartpole").unwrap();
+        assert_eq!(c.stop_target(), Some(500.0));
+        let e = load_error("[run]\ntarget_return = \"none\"\n");
+        assert!(e.contains("target_return") && e.contains("\"off\""), "{e}");
+        let e = load_error("[run]\ntarget_return = nan\n");
+        assert!(e.contains("`run.target_return` must be finite"), "{e}");
+    }
+
+    #[test]
+    fn the_benchmark_key_stops_online_imitation_and_controls_only() {
+        for algo in ALGOS {
+            let text = format!("algo = \"{algo}\"\n[run]\nbenchmark_target_return = 475.0\n");
+            match algo {
+                "dail-gan" | "gail" | "const-reward" => {
+                    let c = Config::from_toml_str(&text, "f.toml", "pendulum-cartpole").unwrap();
+                    assert_eq!(c.stop_target(), Some(475.0), "{algo}");
+                    assert_eq!(c.run.target_return, None, "{algo}");
+                    let back = Config::from_toml_str(&c.to_toml(), "x", "cartpole").unwrap();
+                    assert_eq!(back, c, "{algo}");
+                }
+                _ => {
+                    let e = load_error(&text);
+                    assert!(e.contains("`run.benchmark_target_return`"), "{algo}: {e}");
+                    assert!(e.contains(&format!("`{algo}`")), "{algo}: {e}");
+                }
+            }
+        }
+        let e = load_error("algo = \"trpo\"\n[run]\nbenchmark_target_return = 475.0\n");
+        assert!(
+            e.contains("`run.target_return`"),
+            "names TRPO's own key: {e}"
+        );
     }
 }

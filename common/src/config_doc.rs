@@ -320,7 +320,10 @@ mod tests {
         // An optional key that is unset is still documented.
         let dg = Config::for_task_algo("pendulum-cartpole", "dail-gan").unwrap();
         let text = documented_toml(&dg, "").unwrap();
-        assert!(text.contains("# target_return = (not set)\n"), "{text}");
+        assert!(
+            text.contains("# benchmark_target_return = (not set)\n"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -480,7 +480,7 @@ impl<S: Service> Learner<S> {
                 self.next_eval_at += self.cfg.run.eval_every_steps;
             }
             let r = self.evaluate(self.cfg.run.eval_episodes, mix(self.counters.updates))?;
-            if let Some(target) = self.cfg.run.target_return {
+            if let Some(target) = self.cfg.stop_target() {
                 // A short evaluation that passes is confirmed on `final_eval_episodes` fresh
                 // episodes before training stops, so a lucky handful never ends a run.
                 let confirmed = r.mean >= target
@@ -865,6 +865,7 @@ impl<S: Service> Learner<S> {
             eval_success_rate: eval.success_rate,
             updates: self.counters.updates,
             reached_target: self.reached.is_some(),
+            benchmark_target_return: self.cfg.run.benchmark_target_return,
             env_steps_to_target: self.reached.map(|r| r.0),
             wall_seconds_to_target: self.reached.map(|r| r.1),
             stale_fragments: self.counters.stale_fragments,

@@ -167,8 +167,15 @@ pub struct Summary {
     pub eval_success_rate: Option<f64>,
     /// Policy updates done.
     pub updates: u64,
-    /// Whether a training-time evaluation reached `run.target_return`.
+    /// Whether a training-time evaluation reached the stop threshold (`run.target_return`, or
+    /// the benchmark-only `run.benchmark_target_return`).
     pub reached_target: bool,
+    /// `run.benchmark_target_return` of the run. Set: the run trained under a benchmark-only
+    /// stop on the learner domain's true return (reached or not), so its figures are no
+    /// results (`dail report` and `scripts/peer_bench.py` label them). `null` otherwise, and in
+    /// summaries written before it was recorded.
+    #[serde(default)]
+    pub benchmark_target_return: Option<f64>,
     /// Env steps when the target was first reached.
     pub env_steps_to_target: Option<u64>,
     /// Seconds when the target was first reached.
