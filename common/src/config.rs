@@ -137,12 +137,11 @@ pub struct RunConfig {
     pub eval_episodes: usize,
     /// `trpo` only: stop as soon as a training-time evaluation reaches this mean return and a
     /// confirmation over `final_eval_episodes` fresh episodes does too; `"off"`: never stop
-    /// early. A file that leaves the key out keeps the task's default (`trpo`: the solved
-    /// threshold, 475 on CartPole, −100 on Acrobot, −200 on Pendulum; `"off"` on the Adroit
-    /// tasks and for every other algorithm), so `"off"` is how a file switches a default off.
-    /// Every other algorithm refuses a value: an imitation method or a control must never stop
-    /// on the learner domain's true return (it trains for `total_env_steps`; a
-    /// time-to-threshold benchmark of one uses `benchmark_target_return`).
+    /// early. Left out of a file, the task's default applies (`trpo`: 475 on CartPole, −100 on
+    /// Acrobot, −200 on Pendulum; otherwise `"off"`), so `"off"` switches a default off. Every
+    /// other algorithm refuses a value: an imitation method or a control must never stop on
+    /// the learner domain's true return (a time-to-threshold benchmark of one uses
+    /// `benchmark_target_return`).
     #[serde(with = "off_or_return")]
     pub target_return: Option<f64>,
     /// Benchmark only: stops a `dail-gan`, `gail` or `const-reward` run on the learner domain's

@@ -201,3 +201,28 @@ fn out_of_range_config_value() {
     let cfg = write_config(&dir, "task = \"cartpole\"\n[trpo]\ngamma = 1.5\n");
     expect_error(&["train", "--config", cfg.to_str().unwrap()], "trpo.gamma");
 }
+
+/// A config file made for TRPO (`configs/cartpole.toml` sets CartPole's `target_return`) under
+/// `--algo gail`: refused in one line that names the key and the algorithm, before any process
+/// starts.
+#[test]
+fn a_target_return_for_an_imitation_method() {
+    let cfg = format!("{}/../configs/cartpole.toml", env!("CARGO_MANIFEST_DIR"));
+    let dir = scratch("gail-target-return");
+    let run = dir.join("run");
+    expect_error(
+        &[
+            "train",
+            "--task",
+            "cartpole",
+            "--algo",
+            "gail",
+            "--config",
+            &cfg,
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        "`run.target_return` would stop `gail` on the learner domain's true return",
+    );
+    assert!(!run.exists(), "no run directory for a refused config");
+}
