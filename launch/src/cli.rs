@@ -95,7 +95,7 @@ pub enum Command {
     /// Writes report.md, results.json and curves-TASK.png (every method's mean and min–max band
     /// over seeds) into --out; runs that finished already are collected, not trained again.
     #[command(
-        after_help = "Examples:\n  dail report --out reports/low-dim                       # all tasks, all methods, 5 seeds\n  dail report --tasks pendulum-cartpole --methods dail-gan const+1 --seeds 0 1 --out reports/pc\n  dail report --out reports/low-dim --collect-only        # redraw tables and plots, train nothing"
+        after_help = "Examples:\n  dail report --out reports/low-dim                       # all tasks, all methods, 5 seeds\n  dail report --tasks pendulum-cartpole --methods dail-gan const+1 --seeds 0 1 --out reports/pc\n  dail report --out reports/low-dim --collect-only        # redraw tables and plots, train nothing\n  dail report --out reports/low-dim --methods gail --keep-others   # rerun one column, keep the rest"
     )]
     Report(ReportArgs),
     /// Environment tools.
@@ -407,4 +407,9 @@ pub struct ReportArgs {
     /// Only collect finished runs; train nothing.
     #[arg(long)]
     pub collect_only: bool,
+    /// Rerun some methods and keep the rest: the (task, method) rows of the results.json
+    /// already in --out that this command does not run stay in the tables (their runs need
+    /// not be there); the learning-curve plots are not redrawn.
+    #[arg(long)]
+    pub keep_others: bool,
 }

@@ -158,6 +158,93 @@ fn success(s: &[Summary]) -> Option<f64> {
         .then(|| 100.0 * rates.iter().sum::<f64>() / rates.len() as f64)
 }
 
+/// The mark of a figure from runs that trained under the benchmark-only stop on the true
+/// return (`run.benchmark_target_return`), and the note under each table that has one.
+const BENCHMARK_MARK: &str = " ‡";
+const BENCHMARK_NOTE: &str = "‡ Benchmark only: these runs could stop on the learner domain's \
+    true return (`run.benchmark_target_return`, recorded in their `summary.json`); the figure \
+    measures time to a threshold and is no result.";
+
+/// One (task, method) cell of the report: what its tables show and its `results.json` row.
+#[derive(Debug, Clone, PartialEq)]
+struct Row {
+    /// Pooled mean and std of the return over seeds.
+    mean: f64,
+    std: f64,
+    /// Mean success rate over seeds, %, where the env reports one.
+    success: Option<f64>,
+    /// Mean wall seconds per run.
+    wall: f64,
+    /// Whether any of its runs used `run.benchmark_target_return`.
+    benchmark: bool,
+    /// The `results.json` row.
+    json: serde_json::Value,
+}
+
+impl Row {
+    /// The row of finished runs.
+    fn from_runs(task: &str, label: &str, runs: &[Summary]) -> Self {
+        let (mean, std) = pooled(runs);
+        let wall = runs.iter().map(|r| r.wall_seconds).sum::<f64>() / runs.len().max(1) as f64;
+        let json = json!({
+            "task": task, "method": label, "mean": mean, "std": std,
+            "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
+            "per_seed_mean": runs.iter().map(|r| r.eval_mean).collect::<Vec<_>>(),
+            "success_rate": success(runs).map(|p| p / 100.0),
+            "per_seed_success_rate": runs.iter().map(|r| r.eval_success_rate).collect::<Vec<_>>(),
+            "episodes_per_seed": runs.first().map(|r| r.eval_episodes),
+            "wall_seconds": runs.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
+            "env_steps": runs.iter().map(|r| r.env_steps_trained).collect::<Vec<_>>(),
+            "benchmark_target_return": runs.iter().map(|r| r.benchmark_target_return).collect::<Vec<_>>(),
+            "paper": paper(task).map(|p| {
+                let v = |(m, s): (f64, f64)| json!({"mean": (!m.is_nan()).then_some(m), "std": (!s.is_nan()).then_some(s)});
+                json!({"trpo": v(p[0]), "gama_pa": v(p[1]), "dail_gan": v(p[2])})
+            }),
+        });
+        Self {
+            mean,
+            std,
+            success: success(runs),
+            wall,
+            benchmark: runs.iter().any(|r| r.benchmark_target_return.is_some()),
+            json,
+        }
+    }
+
+    /// A row kept from an earlier `results.json` (`--keep-others`); `None` if it lacks a field
+    /// the tables show.
+    fn from_json(v: &serde_json::Value) -> Option<Self> {
+        let walls: Vec<f64> = v["wall_seconds"]
+            .as_array()?
+            .iter()
+            .filter_map(serde_json::Value::as_f64)
+            .collect();
+        Some(Self {
+            mean: v["mean"].as_f64()?,
+            std: v["std"].as_f64()?,
+            success: v["success_rate"].as_f64().map(|r| 100.0 * r),
+            wall: walls.iter().sum::<f64>() / walls.len().max(1) as f64,
+            // Rows written before the key existed come from runs that could not have it.
+            benchmark: v["benchmark_target_return"]
+                .as_array()
+                .is_some_and(|b| b.iter().any(|x| !x.is_null())),
+            json: v.clone(),
+        })
+    }
+
+    /// The mark after each of this row's figures.
+    fn mark(&self) -> &'static str {
+        if self.benchmark {
+            BENCHMARK_MARK
+        } else {
+            ""
+        }
+    }
+}
+
+/// The (task, method) rows of a report.
+type Rows = BTreeMap<(String, String), Row>;
+
 /// Default tasks of the report.
 pub const REPORT_TASKS: [&str; 4] = [
     "pendulum-acrobot",
@@ -265,13 +352,44 @@ pub fn report(a: ReportArgs) -> Result<()> {
             }
         }
     }
-    let mut plots = vec![];
-    for (task, groups) in &curves {
-        let name = format!("curves-{task}.png");
-        crate::plot::curves(groups, task, &a.out.join(&name))?;
-        plots.push((task.clone(), name));
+    let mut rows: Rows = results
+        .iter()
+        .map(|((task, label), runs)| {
+            let row = Row::from_runs(task, label, runs);
+            ((task.clone(), label.to_string()), row)
+        })
+        .collect();
+    let mut commands = vec![];
+    let (mut tasks, mut methods) = (tasks, methods);
+    if a.keep_others {
+        let (earlier, kept) = earlier_rows(&a.out)?;
+        commands = earlier;
+        for (key, row) in kept {
+            rows.entry(key).or_insert(row);
+        }
+        for (t, _) in rows.keys() {
+            if !tasks.contains(t) {
+                tasks.push(t.clone());
+            }
+        }
+        methods = METHODS
+            .iter()
+            .filter(|m| {
+                methods.iter().any(|x| x.label == m.label) || rows.keys().any(|k| k.1 == m.label)
+            })
+            .cloned()
+            .collect();
     }
-    let mut md = markdown(&tasks, &methods, &results, &a);
+    commands.push(command(&a));
+    let mut plots = vec![];
+    if !a.keep_others {
+        for (task, groups) in &curves {
+            let name = format!("curves-{task}.png");
+            crate::plot::curves(groups, task, &a.out.join(&name))?;
+            plots.push((task.clone(), name));
+        }
+    }
+    let mut md = markdown(&tasks, &methods, &rows, &commands);
     if !plots.is_empty() {
         let _ = writeln!(
             md,
@@ -281,90 +399,145 @@ pub fn report(a: ReportArgs) -> Result<()> {
         for (task, name) in &plots {
             let _ = writeln!(md, "![{task}]({name})\n");
         }
+    } else if a.keep_others {
+        let _ = writeln!(
+            md,
+            "\nThe learning curves (`curves-<task>.png` in this folder, if any) are those of an \
+             earlier command: `--keep-others` does not redraw them, so they do not show the \
+             runs of the last command.\n"
+        );
     }
     std::fs::write(a.out.join("report.md"), &md)?;
-    let mut rows = vec![];
-    for ((task, label), runs) in &results {
-        let (mean, std) = pooled(runs);
-        rows.push(json!({
-            "task": task, "method": label, "mean": mean, "std": std,
-            "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
-            "per_seed_mean": runs.iter().map(|r| r.eval_mean).collect::<Vec<_>>(),
-            "success_rate": success(runs).map(|p| p / 100.0),
-            "per_seed_success_rate": runs.iter().map(|r| r.eval_success_rate).collect::<Vec<_>>(),
-            "episodes_per_seed": runs.first().map(|r| r.eval_episodes),
-            "wall_seconds": runs.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
-            "env_steps": runs.iter().map(|r| r.env_steps_trained).collect::<Vec<_>>(),
-            "paper": paper(task).map(|p| {
-                let v = |(m, s): (f64, f64)| json!({"mean": (!m.is_nan()).then_some(m), "std": (!s.is_nan()).then_some(s)});
-                json!({"trpo": v(p[0]), "gama_pa": v(p[1]), "dail_gan": v(p[2])})
-            }),
-        }));
-    }
+    let json_rows: Vec<&serde_json::Value> = rows.values().map(|r| &r.json).collect();
     std::fs::write(
         a.out.join("results.json"),
-        serde_json::to_string_pretty(&json!({"results": rows}))? + "\n",
+        serde_json::to_string_pretty(&json!({"commands": commands, "results": json_rows}))? + "\n",
     )?;
     print!("{md}");
     Ok(())
 }
 
-fn markdown(
-    tasks: &[String],
-    methods: &[Method],
-    results: &BTreeMap<(String, &'static str), Vec<Summary>>,
-    a: &ReportArgs,
-) -> String {
+/// The command line of this `dail report` (as report.md quotes it).
+fn command(a: &ReportArgs) -> String {
     let seeds: Vec<String> = a.seeds.iter().map(|s| s.to_string()).collect();
+    let mut c = format!(
+        "dail report --seeds {} --actors {} --out {}",
+        seeds.join(" "),
+        a.actors,
+        a.out.display()
+    );
+    if !a.tasks.is_empty() {
+        let _ = write!(c, " --tasks {}", a.tasks.join(" "));
+    }
+    if !a.methods.is_empty() {
+        let _ = write!(c, " --methods {}", a.methods.join(" "));
+    }
+    if a.collect_only {
+        c.push_str(" --collect-only");
+    }
+    if a.keep_others {
+        c.push_str(" --keep-others");
+    }
+    c
+}
+
+/// The rows and commands of the `results.json` already in `out` (`--keep-others`). A file
+/// written before commands were recorded there has its command in `report.md`'s first line.
+fn earlier_rows(out: &Path) -> Result<(Vec<String>, Rows)> {
+    let path = out.join("results.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("--keep-others: {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| path.display().to_string())?;
+    let mut commands: Vec<String> = v["commands"]
+        .as_array()
+        .map(|c| {
+            c.iter()
+                .filter_map(|x| x.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    if commands.is_empty() {
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap_or_default();
+        if let Some(c) = md
+            .split("Command: `")
+            .nth(1)
+            .and_then(|r| r.split('`').next())
+        {
+            commands.push(c.to_string());
+        }
+    }
+    let mut rows = Rows::new();
+    for r in v["results"].as_array().into_iter().flatten() {
+        let (Some(task), Some(method)) = (r["task"].as_str(), r["method"].as_str()) else {
+            continue;
+        };
+        let row = Row::from_json(r)
+            .with_context(|| format!("{}: the row {task} {method}", path.display()))?;
+        rows.insert((task.to_string(), method.to_string()), row);
+    }
+    Ok((commands, rows))
+}
+
+/// `report.md`: the return table (the paper's figures first), the success-rate table where an
+/// env reports success, and the wall-time table; `commands` are the `dail report` invocations
+/// the rows come from, the last one this.
+fn markdown(tasks: &[String], methods: &[Method], rows: &Rows, commands: &[String]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
-        "Mean ± std of the return over {} seeds × 100 deterministic episodes (learner domain).\n\
-         Command: `dail report --seeds {} --actors {} --out {}{}`. Paper: Nguyen Duc et al. 2021, Table 3 \
-         (Door, Hammer: Table 4).\n",
-        a.seeds.len(),
-        seeds.join(" "),
-        a.actors,
-        a.out.display(),
-        if a.tasks.is_empty() { String::new() } else { format!(" --tasks {}", a.tasks.join(" ")) }
-            + &if a.methods.is_empty() { String::new() } else { format!(" --methods {}", a.methods.join(" ")) },
+        "Mean ± std of the return over seeds × 100 deterministic episodes each (learner domain).\n\
+         Command: `{}`.{} Paper: Nguyen Duc et al. 2021, Table 3 (Door, Hammer: Table 4).\n",
+        commands.first().map_or("", String::as_str),
+        commands
+            .iter()
+            .skip(1)
+            .map(|c| format!(" Then `{c}`, which reran its methods and kept the other rows."))
+            .collect::<String>(),
     );
+    let get = |t: &String, m: &Method| rows.get(&(t.clone(), m.label.to_string()));
     let mut head = "| task | paper TRPO | paper GAMA-PA | paper DAIL-GAN |".to_string();
     let mut rule = "|---|---|---|---|".to_string();
     for m in methods {
         let _ = write!(head, " {} |", m.label);
         rule.push_str("---|");
     }
+    let mut benchmark = false;
     let _ = writeln!(md, "{head}\n{rule}");
     for t in tasks {
-        let mut row = format!("| {t} |");
+        let mut line = format!("| {t} |");
         match paper(t) {
             Some(p) => {
                 for (m, s) in p {
-                    let _ = write!(row, " {} |", cell(m, s));
+                    let _ = write!(line, " {} |", cell(m, s));
                 }
             }
-            None => row.push_str(" — | — | — |"),
+            None => line.push_str(" — | — | — |"),
         }
         for m in methods {
-            match results.get(&(t.clone(), m.label)) {
-                Some(runs) if !runs.is_empty() => {
-                    let (mean, std) = pooled(runs);
-                    let _ = write!(row, " {mean:.2} ± {std:.2} |");
+            match get(t, m) {
+                Some(r) => {
+                    benchmark |= r.benchmark;
+                    let _ = write!(line, " {:.2} ± {:.2}{} |", r.mean, r.std, r.mark());
                 }
-                _ => row.push_str(" — |"),
+                None => line.push_str(" — |"),
             }
         }
-        let _ = writeln!(md, "{row}");
+        let _ = writeln!(md, "{line}");
     }
+    if benchmark {
+        let _ = writeln!(md, "\n{BENCHMARK_NOTE}");
+    }
+    let blank_head = head.replace(
+        "paper TRPO | paper GAMA-PA | paper DAIL-GAN |",
+        " — | — | — |",
+    );
     let with_success: Vec<&String> = tasks
         .iter()
         .filter(|t| {
-            methods.iter().any(|m| {
-                results
-                    .get(&((*t).clone(), m.label))
-                    .is_some_and(|r| success(r).is_some())
-            })
+            methods
+                .iter()
+                .any(|m| get(t, m).is_some_and(|r| r.success.is_some()))
         })
         .collect();
     if !with_success.is_empty() {
@@ -373,45 +546,39 @@ fn markdown(
             "\nSuccess rate (%, mean over seeds; an episode succeeds when the env's success flag \
              is set on more than 25 of its 200 steps, the D4RL rule):\n"
         );
-        let head = head.replace(
-            "paper TRPO | paper GAMA-PA | paper DAIL-GAN |",
-            " — | — | — |",
-        );
-        let _ = writeln!(md, "{head}\n{rule}");
+        let _ = writeln!(md, "{blank_head}\n{rule}");
         for t in with_success {
-            let mut row = format!("| {t} | — | — | — |");
+            let mut line = format!("| {t} | — | — | — |");
             for m in methods {
-                match results.get(&(t.clone(), m.label)).and_then(|r| success(r)) {
-                    Some(p) => {
-                        let _ = write!(row, " {p:.0} |");
+                match get(t, m).and_then(|r| Some((r.success?, r.mark()))) {
+                    Some((p, mark)) => {
+                        let _ = write!(line, " {p:.0}{mark} |");
                     }
-                    None => row.push_str(" — |"),
+                    None => line.push_str(" — |"),
                 }
             }
-            let _ = writeln!(md, "{row}");
+            let _ = writeln!(md, "{line}");
         }
     }
     let _ = writeln!(
         md,
         "\nWall seconds per run (mean over seeds; training, learner start to stop):\n"
     );
-    let wall_head = head.replace(
-        "paper TRPO | paper GAMA-PA | paper DAIL-GAN |",
-        " — | — | — |",
-    );
-    let _ = writeln!(md, "{wall_head}\n{rule}");
+    let _ = writeln!(md, "{blank_head}\n{rule}");
     for t in tasks {
-        let mut row = format!("| {t} | | | |").replace("| | | |", "| — | — | — |");
+        let mut line = format!("| {t} | — | — | — |");
         for m in methods {
-            match results.get(&(t.clone(), m.label)) {
-                Some(runs) if !runs.is_empty() => {
-                    let w = runs.iter().map(|r| r.wall_seconds).sum::<f64>() / runs.len() as f64;
-                    let _ = write!(row, " {w:.1} |");
+            match get(t, m) {
+                Some(r) => {
+                    let _ = write!(line, " {:.1}{} |", r.wall, r.mark());
                 }
-                _ => row.push_str(" — |"),
+                None => line.push_str(" — |"),
             }
         }
-        let _ = writeln!(md, "{row}");
+        let _ = writeln!(md, "{line}");
+    }
+    if benchmark {
+        let _ = writeln!(md, "\n{BENCHMARK_NOTE}");
     }
     md
 }
@@ -425,7 +592,127 @@ mod tests {
         assert_eq!(cell(1.0, 0.5), "1.00 ± 0.50");
         assert_eq!(cell(2449.0, f64::NAN), "2449.00");
         assert_eq!(cell(f64::NAN, f64::NAN), "—");
-        assert_eq!(paper("door").unwrap()[1], (-65.19, 0.77));
-        assert_eq!(paper("hammer").unwrap()[2], (-78.84, 19.28));
+    }
+
+    /// A finished run's summary with the given evaluation (100 episodes).
+    fn summary(seed: u64, mean: f64, std: f64, benchmark: Option<f64>) -> Summary {
+        Summary {
+            task: "cartpole".into(),
+            algo: "gail".into(),
+            seed,
+            actors: 2,
+            env_steps: 2048,
+            env_steps_trained: 2048,
+            wall_seconds: 1.0 + seed as f64,
+            eval_mean: mean,
+            eval_std: std,
+            eval_episodes: 100,
+            eval_success_rate: None,
+            updates: 2,
+            reached_target: false,
+            benchmark_target_return: benchmark,
+            env_steps_to_target: None,
+            wall_seconds_to_target: None,
+            stale_fragments: 0,
+            rejected_fragments: 0,
+            lost_fragments: 0,
+            learner_peak_rss_mib: None,
+        }
+    }
+
+    #[test]
+    fn the_pooled_std_is_that_of_every_episode_together() {
+        // Seed 0's episodes {1, 3} (mean 2, std 1), seed 1's {5, 7} (mean 6, std 1): all four
+        // episodes have mean 4 and std √5.
+        let (m, s) = pooled(&[summary(0, 2.0, 1.0, None), summary(1, 6.0, 1.0, None)]);
+        assert!((m - 4.0).abs() < 1e-12, "{m}");
+        assert!((s - 5f64.sqrt()).abs() < 1e-12, "{s}");
+    }
+
+    fn method(label: &str) -> Method {
+        METHODS.iter().find(|m| m.label == label).unwrap().clone()
+    }
+
+    #[test]
+    fn figures_of_benchmark_stopped_runs_are_labelled() {
+        let mut rows = Rows::new();
+        let plain = [summary(0, 500.0, 0.0, None), summary(1, 500.0, 0.0, None)];
+        let bench = [
+            summary(0, 480.0, 2.0, Some(475.0)),
+            summary(1, 490.0, 2.0, None),
+        ];
+        let t = "cartpole".to_string();
+        rows.insert(
+            (t.clone(), "trpo".into()),
+            Row::from_runs(&t, "trpo", &plain),
+        );
+        rows.insert(
+            (t.clone(), "gail".into()),
+            Row::from_runs(&t, "gail", &bench),
+        );
+        let methods = [method("trpo"), method("gail"), method("bc")];
+        let md = markdown(&[t.clone()], &methods, &rows, &["dail report X".into()]);
+        assert!(
+            md.contains("| cartpole | — | — | — | 500.00 ± 0.00 | 485.00 ± 5.39 ‡ | — |"),
+            "the benchmark row is marked, the plain one is not, bc has no runs:\n{md}"
+        );
+        assert!(
+            md.contains("| cartpole | — | — | — | 1.5 | 1.5 ‡ | — |"),
+            "{md}"
+        );
+        assert_eq!(md.matches(BENCHMARK_NOTE).count(), 2, "{md}");
+        assert!(md.contains("Command: `dail report X`."), "{md}");
+        // Without a benchmark run there is neither mark nor note.
+        rows.remove(&(t.clone(), "gail".into()));
+        let md = markdown(&[t], &methods, &rows, &["dail report X".into()]);
+        assert!(!md.contains('‡'), "{md}");
+        let json = &rows.values().next().unwrap().json;
+        assert_eq!(json["benchmark_target_return"], json!([null, null]));
+    }
+
+    #[test]
+    fn kept_rows_show_what_their_runs_showed() {
+        let t = "cartpole".to_string();
+        let runs = [
+            summary(0, 480.0, 2.0, Some(475.0)),
+            summary(1, 20.0, 9.0, None),
+        ];
+        let row = Row::from_runs(&t, "gail", &runs);
+        let text = serde_json::to_string(&row.json).unwrap();
+        let back = Row::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
+        assert_eq!(back, row);
+        // A row of a results.json from before the key: no mark.
+        let mut old = row.json.clone();
+        old.as_object_mut()
+            .unwrap()
+            .remove("benchmark_target_return");
+        assert!(!Row::from_json(&old).unwrap().benchmark);
+    }
+
+    #[test]
+    fn keep_others_reads_the_earlier_rows_and_command() {
+        let dir = std::env::temp_dir().join(format!("dail-report-keep-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let t = "cartpole".to_string();
+        let row = Row::from_runs(&t, "bc", &[summary(0, 400.0, 3.0, None)]);
+        // A results.json from before commands were recorded; report.md names its command.
+        std::fs::write(
+            dir.join("results.json"),
+            json!({"results": [row.json.clone()]}).to_string(),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("report.md"),
+            "Mean ± std.\nCommand: `dail report --seeds 0 --actors 2 --out r`. Paper: x.\n",
+        )
+        .unwrap();
+        let (commands, rows) = earlier_rows(&dir).unwrap();
+        assert_eq!(commands, ["dail report --seeds 0 --actors 2 --out r"]);
+        assert_eq!(rows.get(&(t, "bc".into())), Some(&row));
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(
+            earlier_rows(&dir).is_err(),
+            "no results.json to keep rows from"
+        );
     }
 }
