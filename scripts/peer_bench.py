@@ -8,12 +8,19 @@ sb3-contrib, imitation from PyPI) and measures, on the same machine and in one r
 * TRPO to threshold on CartPole-v1 (475), Acrobot-v1 (-100), Pendulum-v1 (-200): `dail train`
   against sb3-contrib TRPO with the rl-baselines3-zoo hyper-parameters (hyperparams/trpo.yml);
 * GAIL on CartPole-v1 (475) from the same 20 demonstrations (`demos/cartpole.npz`): `dail train
-  --algo gail` against imitation's GAIL with its documented PPO learner.
+  --algo gail` against imitation's GAIL with its documented PPO learner. An imitation run must
+  never stop on the true return, so `dail` refuses `run.target_return` for GAIL; this
+  time-to-threshold row sets the benchmark-only `run.benchmark_target_return` instead, which
+  `summary.json` records, and the tables mark the row (‡): it is a speed figure, not a result.
 
 Both sides use one rule: every ~5,000 env steps, 20 deterministic episodes; the run stops the
 first time their mean reaches the threshold (imitation's GAIL is evaluated after each of its
 rounds instead, which are longer). Reported: env steps and wall seconds to the threshold, and
 their ratios (theirs / ours). Results go to `--out` as `peer.json` and `peer.md`.
+
+`--theirs-from PEER_JSON` reuses the Python side's figures stored in an earlier `peer.json`
+instead of measuring them (for rerunning our side where the venv is not installed; the tables
+say so); with `--no-trpo` only the GAIL row runs.
 """
 
 import argparse
@@ -73,15 +80,19 @@ def dail_train(dail, out, name, toml):
 
 
 def ours_to_threshold(dail, out, env_id, algo, seed, actors, budget, extra=""):
+    # TRPO's stop rule is `target_return`; an imitation method refuses it and stops on the true
+    # return only under the benchmark-only key.
+    key = "target_return" if algo == "trpo" else "benchmark_target_return"
     toml = (f'task = "{SHORT[env_id]}"\nalgo = "{algo}"\nseed = {seed}\nactors = {actors}\n'
             f"[run]\ntotal_env_steps = {budget}\neval_every_steps = {EVAL_EVERY}\n"
             f"eval_episodes = {EVAL_EPISODES}\nfinal_eval_episodes = {EVAL_EPISODES}\n"
-            f"target_return = {THRESHOLD[env_id]}\n{extra}")
+            f"{key} = {THRESHOLD[env_id]}\n{extra}")
     tag = "-tuned" if extra else ""
     s, process_wall = dail_train(dail, out, f"{algo}-{SHORT[env_id]}{tag}-s{seed}", toml)
     return dict(reached=s["reached_target"], env_steps=s["env_steps_to_target"],
                 wall_s=s["wall_seconds_to_target"], process_wall_s=process_wall,
-                final_eval=s["eval_mean"], budget=budget)
+                final_eval=s["eval_mean"], budget=budget,
+                benchmark_target_return=s.get("benchmark_target_return"))
 
 
 def ours_env_steps_per_s(dail):
@@ -236,28 +247,43 @@ def ratio(theirs, ours):
     return "—" if theirs is None or not ours else f"{theirs / ours:.1f}×"
 
 
+BENCHMARK_NOTE = ("‡ dail's runs of this row stop on the learner domain's true return under the "
+                  "benchmark-only `run.benchmark_target_return` (recorded in their `summary.json`): "
+                  "a time-to-threshold figure, not an imitation result.")
+
+
 def markdown(res):
     md = [f"Load (1-min average) before: {res['load_before']:.2f}, after: "
           f"{res['load_after']:.2f}. TRPO seeds {res['seeds']}, GAIL seeds {res['gail_seeds']}. "
           f"torch threads: {res.get('torch_threads', 1)}. "
           "Means over the seeds that reached the "
-          "threshold (reached/total in brackets).\n",
-          "| env | dail steps/s per core | gymnasium steps/s per core | ratio |",
-          "|---|---|---|---|"]
-    for env_id, (o, t) in res["env_steps_per_s"].items():
-        md.append(f"| {env_id} | {fmt(o, 0)} | {fmt(t, 0)} | {ratio(o, t)} |")
-    md += ["", "| run | threshold | dail env steps | dail wall s | theirs env steps | theirs wall s "
+          "threshold (reached/total in brackets).\n"]
+    if res.get("theirs_from"):
+        md.append(f"The Python side's figures (theirs) are not measured here: they are copied "
+                  f"from `{res['theirs_from']}`.\n")
+    if res["env_steps_per_s"]:
+        md += ["| env | dail steps/s per core | gymnasium steps/s per core | ratio |",
+               "|---|---|---|---|"]
+        for env_id, (o, t) in res["env_steps_per_s"].items():
+            md.append(f"| {env_id} | {fmt(o, 0)} | {fmt(t, 0)} | {ratio(o, t)} |")
+        md.append("")
+    md += ["| run | threshold | dail env steps | dail wall s | theirs env steps | theirs wall s "
            "| wall ratio (theirs / dail) | steps ratio (theirs / dail) |",
            "|---|---|---|---|---|---|---|---|"]
+    benchmark = False
     for name, rows in res["runs"].items():
         o, t = rows["ours"], rows["theirs"]
         n_o = sum(r["reached"] for r in o)
         n_t = sum(r["reached"] for r in t)
         os_, ow = mean([r["env_steps"] for r in o]), mean([r["wall_s"] for r in o])
         ts, tw = mean([r["env_steps"] for r in t]), mean([r["wall_s"] for r in t])
-        md.append(f"| {name} | {rows['threshold']} | {fmt(os_, 0)} ({n_o}/{len(o)}) | {fmt(ow, 2)} "
-                  f"| {fmt(ts, 0)} ({n_t}/{len(t)}) | {fmt(tw, 2)} | {ratio(tw, ow)} | "
-                  f"{ratio(ts, os_)} |")
+        mark = " ‡" if any(r.get("benchmark_target_return") is not None for r in o) else ""
+        benchmark |= bool(mark)
+        md.append(f"| {name}{mark} | {rows['threshold']} | {fmt(os_, 0)} ({n_o}/{len(o)}) "
+                  f"| {fmt(ow, 2)} | {fmt(ts, 0)} ({n_t}/{len(t)}) | {fmt(tw, 2)} "
+                  f"| {ratio(tw, ow)} | {ratio(ts, os_)} |")
+    if benchmark:
+        md += ["", BENCHMARK_NOTE]
     return "\n".join(md) + "\n"
 
 
@@ -271,57 +297,91 @@ def main():
     p.add_argument("--gail-budget", type=int, default=500_000)
     p.add_argument("--gail-seeds", type=int, nargs="+", help="GAIL's seeds (default: --seeds)")
     p.add_argument("--no-gail", action="store_true")
+    p.add_argument("--no-trpo", action="store_true",
+                   help="skip the env step rates and the TRPO rows")
+    p.add_argument("--theirs-from", type=Path,
+                   help="an earlier peer.json: copy the Python side's figures from it")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "peer")
     p.add_argument("--torch-threads", type=int, default=os.cpu_count() or 1,
                    help="torch's intra-op threads (dail's learner uses one per core)")
     a = p.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    import torch
+    stored = json.loads(a.theirs_from.read_text()) if a.theirs_from else None
+    if stored is None:
+        import torch
 
-    torch.set_num_threads(a.torch_threads)
-    res = dict(load_before=load_avg(), seeds=a.seeds, torch_threads=a.torch_threads, gail_seeds=a.gail_seeds or a.seeds, runs={},
-               env_steps_per_s={})
-    log("env step rates")
-    ours_sps = ours_env_steps_per_s(a.dail)
-    for env_id in a.envs:
-        res["env_steps_per_s"][env_id] = (ours_sps.get(env_id), theirs_env_steps_per_s(env_id))
-    for env_id in a.envs:
-        rows = dict(threshold=THRESHOLD[env_id], ours=[], theirs=[])
-        for seed in a.seeds:
-            log(f"TRPO {env_id} seed {seed}: dail")
-            rows["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed, a.actors,
-                                                  a.budget))
-            log(f"TRPO {env_id} seed {seed}: sb3-contrib")
-            rows["theirs"].append(theirs_trpo(env_id, seed, a.budget))
-        res["runs"][f"TRPO {env_id}"] = rows
-        if env_id in OURS_TUNED:
-            extra = OURS_TUNED[env_id]
-            tuned = dict(threshold=THRESHOLD[env_id], theirs=rows["theirs"], ours=[])
+        torch.set_num_threads(a.torch_threads)
+    gail_seeds = a.gail_seeds or a.seeds
+    res = dict(load_before=load_avg(), seeds=[] if a.no_trpo else a.seeds,
+               torch_threads=stored["torch_threads"] if stored else a.torch_threads,
+               gail_seeds=[] if a.no_gail else gail_seeds, runs={}, env_steps_per_s={})
+    if stored:
+        res["theirs_from"] = str(a.theirs_from)
+
+    def theirs(run, seed, measure):
+        """Their run of `run` for `seed`: measured, or copied from `stored`."""
+        if stored is None:
+            return measure(seed)
+        seeds = stored["gail_seeds"] if run.startswith("GAIL") else stored["seeds"]
+        if seed not in seeds:
+            sys.exit(f"peer_bench: {a.theirs_from} has no '{run}' run of seed {seed}")
+        return stored["runs"][run]["theirs"][seeds.index(seed)]
+
+    if not a.no_trpo:
+        log("env step rates")
+        ours_sps = ours_env_steps_per_s(a.dail)
+        for env_id in a.envs:
+            t = (stored["env_steps_per_s"][env_id][1] if stored
+                 else theirs_env_steps_per_s(env_id))
+            res["env_steps_per_s"][env_id] = (ours_sps.get(env_id), t)
+        for env_id in a.envs:
+            rows = dict(threshold=THRESHOLD[env_id], ours=[], theirs=[])
             for seed in a.seeds:
-                log(f"TRPO {env_id} seed {seed}: dail with {extra!r}")
-                tuned["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed,
-                                                       a.actors, a.budget, extra))
-            setting = extra.strip().replace("\n", " ")
-            res["runs"][f"TRPO {env_id}, dail `{setting}`"] = tuned
+                log(f"TRPO {env_id} seed {seed}: dail")
+                rows["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed,
+                                                      a.actors, a.budget))
+                log(f"TRPO {env_id} seed {seed}: sb3-contrib")
+                rows["theirs"].append(theirs(f"TRPO {env_id}", seed,
+                                             lambda s: theirs_trpo(env_id, s, a.budget)))
+            res["runs"][f"TRPO {env_id}"] = rows
+            if env_id in OURS_TUNED:
+                extra = OURS_TUNED[env_id]
+                tuned = dict(threshold=THRESHOLD[env_id], theirs=rows["theirs"], ours=[])
+                for seed in a.seeds:
+                    log(f"TRPO {env_id} seed {seed}: dail with {extra!r}")
+                    tuned["ours"].append(ours_to_threshold(a.dail, a.out, env_id, "trpo", seed,
+                                                           a.actors, a.budget, extra))
+                setting = extra.strip().replace("\n", " ")
+                res["runs"][f"TRPO {env_id}, dail `{setting}`"] = tuned
     if not a.no_gail:
+        run = "GAIL CartPole-v1 (20 demos)"
         rows = dict(threshold=THRESHOLD["CartPole-v1"], ours=[], theirs=[])
-        for seed in a.gail_seeds or a.seeds:
+
+        def measure(seed):
+            log(f"GAIL CartPole-v1 seed {seed}: imitation")
+            with contextlib.redirect_stdout(sys.stderr):  # imitation's log tables
+                return theirs_gail(seed, a.gail_budget)
+
+        for seed in gail_seeds:
             log(f"GAIL CartPole-v1 seed {seed}: dail")
             rows["ours"].append(ours_to_threshold(a.dail, a.out, "CartPole-v1", "gail", seed,
                                                   a.actors, a.gail_budget))
-            log(f"GAIL CartPole-v1 seed {seed}: imitation")
-            with contextlib.redirect_stdout(sys.stderr):  # imitation's log tables
-                rows["theirs"].append(theirs_gail(seed, a.gail_budget))
-        res["runs"]["GAIL CartPole-v1 (20 demos)"] = rows
+            rows["theirs"].append(theirs(run, seed, measure))
+        res["runs"][run] = rows
     res["load_after"] = load_avg()
-    import gymnasium
-    import imitation
-    import sb3_contrib
-    import stable_baselines3
+    if stored:
+        res["versions"] = stored["versions"]
+    else:
+        import gymnasium
+        import imitation
+        import sb3_contrib
+        import stable_baselines3
+        import torch
 
-    res["versions"] = dict(gymnasium=gymnasium.__version__, torch=torch.__version__,
-                           stable_baselines3=stable_baselines3.__version__,
-                           sb3_contrib=sb3_contrib.__version__, imitation=imitation.__version__)
+        res["versions"] = dict(gymnasium=gymnasium.__version__, torch=torch.__version__,
+                               stable_baselines3=stable_baselines3.__version__,
+                               sb3_contrib=sb3_contrib.__version__,
+                               imitation=imitation.__version__)
     (a.out / "peer.json").write_text(json.dumps(res, indent=2) + "\n")
     md = markdown(res)
     (a.out / "peer.md").write_text(md)
