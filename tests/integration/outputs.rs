@@ -249,10 +249,79 @@ fn report_regenerates_tables_and_plots_from_runs() {
         Duration::from_secs(120),
     );
     assert!(out.status.success(), "{}", show(&out));
+    // The cell is the two runs' pooled mean ± std (equal episode counts).
+    let (m, v): (Vec<f64>, Vec<f64>) = [0, 1]
+        .iter()
+        .map(|seed| {
+            let s = read_json(
+                &runs
+                    .join(format!("cartpole-trpo-s{seed}"))
+                    .join("summary.json"),
+            );
+            let (m, sd) = (
+                s["eval_mean"].as_f64().unwrap(),
+                s["eval_std"].as_f64().unwrap(),
+            );
+            (m, sd * sd + m * m)
+        })
+        .unzip();
+    let mean = (m[0] + m[1]) / 2.0;
+    let std = ((v[0] + v[1]) / 2.0 - mean * mean).max(0.0).sqrt();
+    let trpo_cell = format!("| cartpole | — | — | — | {mean:.2} ± {std:.2} |");
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
-    assert!(md.contains("| cartpole |"), "{md}");
+    assert!(md.contains(&format!("{trpo_cell}\n")), "{trpo_cell}:\n{md}");
     assert!(md.contains("![cartpole](curves-cartpole.png)"), "{md}");
     let r = read_json(&report.join("results.json"));
     assert_eq!(r["results"][0]["seeds"], serde_json::json!([0, 1]));
-    assert_sensible_png(&report.join("curves-cartpole.png"), (1280, 480));
+    assert_eq!(r["results"][0]["per_seed_mean"], serde_json::json!(m));
+    let png = report.join("curves-cartpole.png");
+    assert_sensible_png(&png, (1280, 480));
+    let drawn = std::fs::metadata(&png).unwrap().modified().unwrap();
+
+    // Rerun one method, keep the rest: a random-policy column (run now) beside the kept TRPO
+    // one.
+    let out = run_dail(
+        &[
+            "report",
+            "--tasks",
+            "cartpole",
+            "--methods",
+            "random",
+            "--seeds",
+            "0",
+            "--actors",
+            "1",
+            "--keep-others",
+            "--out",
+            report.to_str().unwrap(),
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    let random = read_json(&runs.join("cartpole-random-s0").join("summary.json"));
+    let random_cell = format!(
+        " {:.2} ± {:.2} |\n",
+        random["eval_mean"].as_f64().unwrap(),
+        random["eval_std"].as_f64().unwrap()
+    );
+    assert!(md.contains(&format!("{trpo_cell}{random_cell}")), "{md}");
+    assert!(
+        md.contains("| task | paper TRPO | paper GAMA-PA | paper DAIL-GAN | trpo | random |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("--methods trpo --collect-only`.")
+            && md.contains("Then `dail report --seeds 0 --actors 1")
+            && md.contains("--methods random --keep-others`"),
+        "both commands: {md}"
+    );
+    let r = read_json(&report.join("results.json"));
+    assert_eq!(r["results"].as_array().unwrap().len(), 2, "{r}");
+    assert_eq!(r["commands"].as_array().unwrap().len(), 2, "{r}");
+    assert_eq!(
+        std::fs::metadata(&png).unwrap().modified().unwrap(),
+        drawn,
+        "--keep-others leaves the curves as they were"
+    );
 }

@@ -171,17 +171,34 @@ fn dail_gan_short_run_through_real_processes() {
     }
 }
 
-/// The controls and baselines run through the same pipeline and write the same summary.
+/// The controls and baselines run through the same pipeline, write the same summary, and show
+/// what each is for on CartPole (the learner domain of `acrobot-cartpole`).
 #[test]
 fn baselines_and_controls_run() {
     let root = format!("{}/..", env!("CARGO_MANIFEST_DIR"));
-    for (algo, extra) in [
-        ("bc", ""),
-        ("random", ""),
-        ("gail", "[run]\ntotal_env_steps = 2048\n"),
-        ("const-reward", "[run]\ntotal_env_steps = 2048\n"),
+    for (label, algo, extra) in [
+        ("bc", "bc", ""),
+        ("random", "random", ""),
+        (
+            "gail",
+            "gail",
+            "[run]\ntotal_env_steps = 2048\nbenchmark_target_return = 1000.0\n",
+        ),
+        // +1 per step is CartPole's own reward: TRPO on it reaches the 500-step limit (on all
+        // 100 final episodes after 8k-40k steps here).
+        (
+            "const+1",
+            "const-reward",
+            "[run]\ntotal_env_steps = 40960\neval_every_steps = 0\n[const_reward]\nvalue = 1.0\n",
+        ),
+        // −1 per step pays for ending early: 8k steps bring the episodes down to about 9 steps.
+        (
+            "const-1",
+            "const-reward",
+            "[run]\ntotal_env_steps = 8192\neval_every_steps = 0\n[const_reward]\nvalue = -1.0\n",
+        ),
     ] {
-        let dir = scratch(&format!("baseline-{algo}"));
+        let dir = scratch(&format!("baseline-{label}"));
         let cfg = write_config(&dir, &format!("task = \"acrobot-cartpole\"\nalgo = \"{algo}\"\nactors = 1\n{extra}[demos]\nexpert = \"{root}/demos/acrobot.npz\"\nlearner = \"{root}/demos/cartpole.npz\"\n"));
         let run = dir.join("run");
         let out = run_dail(
@@ -194,23 +211,59 @@ fn baselines_and_controls_run() {
             ],
             Duration::from_secs(600),
         );
-        assert!(out.status.success(), "{algo}: {}", show(&out));
+        assert!(out.status.success(), "{label}: {}", show(&out));
         let s = read_json(&run.join("summary.json"));
         assert_eq!(s["algo"], algo);
         assert_eq!(s["eval_episodes"], 100);
+        assert_eq!(s["reached_target"], false, "{label}: {s}");
         let mean = s["eval_mean"].as_f64().unwrap();
-        assert!(
-            (8.0..=500.0).contains(&mean),
-            "{algo}: CartPole return {mean} out of range"
-        );
-        if algo == "random" {
-            // A uniform-random CartPole policy lasts about 22 steps.
-            assert!(mean < 40.0, "random policy scored {mean}");
+        match label {
+            "bc" => {
+                assert_eq!(s["env_steps_trained"], 0, "BC trains offline");
+                // Cloned from 20 expert episodes of 500 steps: far above random's 22.
+                assert!(mean > 250.0, "BC scored {mean}");
+            }
+            // A uniform-random CartPole policy lasts 22.3 steps on average, with a per-episode
+            // std of about 11.5 (the low-dim report's 5 × 100 random episodes: 22.27 ± 11.50),
+            // so the mean of 100 episodes has a standard error of about 1.15; ±5 is over 4
+            // standard errors.
+            "random" => assert!((mean - 22.3).abs() <= 5.0, "random policy scored {mean}"),
+            "gail" => {
+                assert!(s["updates"].as_u64().unwrap() >= 2, "{s}");
+                assert_eq!(s["benchmark_target_return"], 1000.0, "recorded: {s}");
+            }
+            "const+1" => assert_eq!(mean, 500.0, "const +1 reaches the time limit: {s}"),
+            "const-1" => assert!(mean < 15.0, "const −1 ends CartPole within 15 steps: {s}"),
+            _ => unreachable!(),
         }
-        if algo == "bc" {
-            assert_eq!(s["env_steps_trained"], 0, "BC trains offline");
+        if label != "gail" {
+            assert!(s["benchmark_target_return"].is_null(), "{label}: {s}");
         }
     }
+}
+
+/// The benchmark-only stop: a control stops on the true return once it reaches the threshold,
+/// and `summary.json` says when and under which key.
+#[test]
+fn a_benchmark_stop_ends_a_control_early_and_is_recorded() {
+    let dir = scratch("benchmark-stop");
+    let cfg = write_config(
+        &dir,
+        "task = \"cartpole\"\nalgo = \"const-reward\"\nactors = 1\n[run]\ntotal_env_steps = 81920\n\
+         eval_every_steps = 2048\neval_episodes = 10\nbenchmark_target_return = 200.0\n",
+    );
+    let run = dir.join("run");
+    train_ok(&cfg, &run, Duration::from_secs(600));
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["benchmark_target_return"], 200.0, "{s}");
+    assert_eq!(s["reached_target"], true, "{s}");
+    let at = s["env_steps_to_target"].as_u64().unwrap();
+    assert!(at < 81920, "{s}");
+    assert_eq!(
+        s["env_steps_trained"].as_u64().unwrap(),
+        at,
+        "stopped there: {s}"
+    );
 }
 
 /// GAMA-PA through the real processes: the actors explore for its dynamics model (no policy
