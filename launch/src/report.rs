@@ -651,7 +651,12 @@ mod tests {
             Row::from_runs(&t, "gail", &bench),
         );
         let methods = [method("trpo"), method("gail"), method("bc")];
-        let md = markdown(&[t.clone()], &methods, &rows, &["dail report X".into()]);
+        let md = markdown(
+            std::slice::from_ref(&t),
+            &methods,
+            &rows,
+            &["dail report X".into()],
+        );
         assert!(
             md.contains("| cartpole | — | — | — | 500.00 ± 0.00 | 485.00 ± 5.39 ‡ | — |"),
             "the benchmark row is marked, the plain one is not, bc has no runs:\n{md}"
