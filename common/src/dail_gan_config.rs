@@ -98,13 +98,15 @@ impl DailGanConfig {
     /// library's GAIL: a strictly positive `−log D` pays for surviving and made GAIL stall at
     /// Acrobot's time limit on 3 of 5 seeds. Terminations are absorbing
     /// ([`TerminalReward::Absorbing`], as in DAC, Kostrikov et al. 2019), so the logit's sign
-    /// pays neither for surviving nor for ending early, and D takes 10 steps per update (with
-    /// 2 it was still near chance after 100k env steps).
+    /// pays neither for surviving nor for ending early, and D takes 20 steps per update. These
+    /// three were chosen on seeds 100–104, which no report uses, by `scripts/gail_sweep.py`
+    /// (`docs/dail-gan.md`, *The same-domain GAIL baseline*): 20 D steps scored highest, 10 a
+    /// hair below, 2 or 5 and non-absorbing terminations clearly lower.
     pub fn gail() -> Self {
         Self {
             reward: RewardForm::SignNeutral,
             terminal_reward: TerminalReward::Absorbing,
-            d_steps: 10,
+            d_steps: 20,
             lambda: 0.0,
             domain_flag: false,
             input_mode: InputMode::Shared,
