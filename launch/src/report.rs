@@ -380,9 +380,22 @@ pub fn report(a: ReportArgs) -> Result<()> {
             .cloned()
             .collect();
     }
-    commands.push(command(&a));
+    let this = command(&a);
+    if commands.last() != Some(&this) {
+        commands.push(this);
+    }
     let mut plots = vec![];
-    if !a.keep_others {
+    if a.keep_others {
+        // The plots already there stay as they are (their runs may be gone).
+        let mut named: Vec<&String> = tasks.iter().collect();
+        named.sort();
+        for task in named {
+            let name = format!("curves-{task}.png");
+            if a.out.join(&name).is_file() {
+                plots.push((task.clone(), name));
+            }
+        }
+    } else {
         for (task, groups) in &curves {
             let name = format!("curves-{task}.png");
             crate::plot::curves(groups, task, &a.out.join(&name))?;
@@ -394,18 +407,17 @@ pub fn report(a: ReportArgs) -> Result<()> {
         let _ = writeln!(
             md,
             "\nLearning curves: mean (line) and min–max (band) over seeds of the 20-episode \
-             evaluations during training (left) and of the training episodes' return (right).\n"
+             evaluations during training (left) and of the training episodes' return (right).{}\n",
+            if a.keep_others {
+                " They were drawn by an earlier command: `--keep-others` does not redraw them, \
+                 so they do not show the runs of the last command."
+            } else {
+                ""
+            }
         );
         for (task, name) in &plots {
             let _ = writeln!(md, "![{task}]({name})\n");
         }
-    } else if a.keep_others {
-        let _ = writeln!(
-            md,
-            "\nThe learning curves (`curves-<task>.png` in this folder, if any) are those of an \
-             earlier command: `--keep-others` does not redraw them, so they do not show the \
-             runs of the last command.\n"
-        );
     }
     std::fs::write(a.out.join("report.md"), &md)?;
     let json_rows: Vec<&serde_json::Value> = rows.values().map(|r| &r.json).collect();

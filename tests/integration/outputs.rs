@@ -324,4 +324,9 @@ fn report_regenerates_tables_and_plots_from_runs() {
         drawn,
         "--keep-others leaves the curves as they were"
     );
+    assert!(
+        md.contains("![cartpole](curves-cartpole.png)")
+            && md.contains("do not show the runs of the last command"),
+        "the kept plot, marked as earlier: {md}"
+    );
 }
