@@ -100,7 +100,8 @@ enum EvalPurpose {
         /// The update's `metrics.jsonl` record, without its `charts/eval_*` fields.
         record: serde_json::Value,
     },
-    /// The confirmation of a periodic evaluation that met `run.target_return`: fresh
+    /// The confirmation of a periodic evaluation that met the stop threshold (`run.target_return`, or
+    /// `run.benchmark_target_return` in a benchmark): fresh
     /// episodes, so a lucky handful never ends a run.
     Confirm {
         /// As for `Periodic`.
@@ -501,7 +502,7 @@ impl<S: Service> Learner<S> {
             "evaluation {} done in {secs:.2} s",
             ev.id
         );
-        let target = self.cfg.run.target_return;
+        let target = self.cfg.stop_target();
         let (record, first) = match ev.purpose {
             EvalPurpose::Final => {
                 self.final_eval = Some((r, secs));
@@ -1217,6 +1218,7 @@ impl<S: Service> Learner<S> {
             eval_success_rate: eval.success_rate,
             updates: self.counters.updates,
             reached_target: self.reached.is_some(),
+            benchmark_target_return: self.cfg.run.benchmark_target_return,
             env_steps_to_target: self.reached.map(|r| r.0),
             wall_seconds_to_target: self.reached.map(|r| r.1),
             stale_fragments: self.counters.stale_fragments,
