@@ -5,6 +5,7 @@
 //! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
+//! - [`logits`]: sigmoid, softplus, softmax (and its backward), log-sum-exp, argmax;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`gama_pa_config`]: the GAMA-PA baseline's hyper-parameters;
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
@@ -19,6 +20,7 @@ pub mod dapg;
 pub mod demos;
 pub mod error;
 pub mod gama_pa_config;
+pub mod logits;
 pub mod nn;
 pub mod normalizer;
 pub mod policy;

@@ -16,6 +16,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::logits::{argmax, log_sum_exp};
 use crate::nn::{Activation, Mlp, NnError};
 
 /// Kind of action distribution.
@@ -347,21 +348,6 @@ impl Policy {
         fv.extend_from_slice(&tail);
         fv
     }
-}
-
-fn log_sum_exp(z: &[f32]) -> f32 {
-    let m = z.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    m + z.iter().map(|&x| (x - m).exp()).sum::<f32>().ln()
-}
-
-fn argmax(z: &[f32]) -> usize {
-    let mut best = 0;
-    for (i, &x) in z.iter().enumerate() {
-        if x > z[best] {
-            best = i;
-        }
-    }
-    best
 }
 
 #[cfg(test)]

@@ -107,6 +107,7 @@
 //! one `f32`. All three networks are [`Mlp`]s; the chained derivatives use [`Mlp::vjp`] only.
 //! Observations are raw (DAIL-GAN normalises them itself).
 
+use dail_common::logits::{argmax, sigmoid, softmax_backward, softmax_in_place, softplus};
 use dail_common::nn::{Adam, Mlp};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -821,19 +822,7 @@ impl DailGan {
                 })
                 .collect(),
             ActionKind::Discrete(n) => {
-                let inv_tau = 1.0 / self.cfg.temperature;
-                let mut out = vec![0.0f32; d_repr.len()];
-                for ((o, d), y) in out
-                    .chunks_exact_mut(*n)
-                    .zip(d_repr.chunks_exact(*n))
-                    .zip(gen.soft.chunks_exact(*n))
-                {
-                    let s: f32 = d.iter().zip(y).map(|(a, b)| a * b).sum();
-                    for ((oj, &dj), &yj) in o.iter_mut().zip(d).zip(y) {
-                        *oj = inv_tau * yj * (dj - s);
-                    }
-                }
-                out
+                softmax_backward(&gen.soft, d_repr, *n, 1.0 / self.cfg.temperature)
             }
         }
     }
@@ -1238,44 +1227,6 @@ fn summarise(steps: &[StepStats], d_steps: usize, fg_steps: usize) -> DailGanSta
         d_steps,
         fg_steps,
     }
-}
-
-/// `ln(1 + eˣ)`, stable for all `x`.
-pub(crate) fn softplus(x: f64) -> f64 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
-}
-
-/// `1 / (1 + e⁻ˣ)`, stable for all `x`.
-pub(crate) fn sigmoid(x: f64) -> f64 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
-}
-
-pub(crate) fn softmax_in_place(v: &mut [f32]) {
-    let max = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0f32;
-    for x in v.iter_mut() {
-        *x = (*x - max).exp();
-        sum += *x;
-    }
-    v.iter_mut().for_each(|x| *x /= sum);
-}
-
-pub(crate) fn argmax(v: &[f32]) -> usize {
-    v.iter()
-        .enumerate()
-        .fold((0, f32::NEG_INFINITY), |(bi, bv), (i, &x)| {
-            if x > bv {
-                (i, x)
-            } else {
-                (bi, bv)
-            }
-        })
-        .0
 }
 
 #[cfg(test)]

@@ -32,6 +32,7 @@
 
 use dail_common::config::{BcConfig, PolicyConfig};
 use dail_common::gama_pa_config::GamaPaConfig;
+use dail_common::logits::{argmax, sigmoid, softmax_backward, softmax_in_place, softplus};
 use dail_common::nn::{Activation, Adam, Mlp, NnError};
 use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
 use dail_common::policy::{ActionHead, Policy};
@@ -39,7 +40,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::algo::DemoRows;
-use crate::dail_gan::{argmax, sigmoid, softmax_in_place, softplus, ActionKind, DomainDims};
+use crate::dail_gan::{ActionKind, DomainDims};
 use crate::error::LearnerError;
 use crate::rollout::Batch;
 
@@ -234,18 +235,6 @@ fn encode_learner_actions(kind: &ActionKind, raw: &[f32], rows: usize) -> Vec<f3
 fn expert_action_vector(head: &ActionHead, mut out: Vec<f32>) -> Vec<f32> {
     if let ActionHead::Categorical { n } = head {
         out.chunks_mut(*n).for_each(softmax_in_place);
-    }
-    out
-}
-
-/// Backward of a row-wise softmax `p`: `g_in = p ⊙ (g − ⟨p, g⟩)`.
-fn softmax_backward(p: &[f32], g: &[f32], w: usize) -> Vec<f32> {
-    let mut out = vec![0.0; p.len()];
-    for ((o, p), g) in out.chunks_mut(w).zip(p.chunks(w)).zip(g.chunks(w)) {
-        let dot: f32 = p.iter().zip(g).map(|(a, b)| a * b).sum();
-        for k in 0..w {
-            o[k] = p[k] * (g[k] - dot);
-        }
     }
     out
 }
@@ -535,7 +524,7 @@ impl Nets {
         let g_dyn = self.dynamics.net.vjp(&c.dyn_in, b, &g_q).grad_input;
         let g_v = columns(&g_dyn, dx + ax, dx, ax);
         let g_v_r = match self.learner {
-            ActionKind::Discrete(n) => softmax_backward(&c.v, &g_v, n),
+            ActionKind::Discrete(n) => softmax_backward(&c.v, &g_v, n, 1.0),
             ActionKind::Continuous { .. } => g_v
                 .iter()
                 .zip(&c.v)
@@ -548,7 +537,7 @@ impl Nets {
         let mut g_u = g_u1;
         add_into(&mut g_u, &v_psi.grad_input);
         let g_o = match self.pi.head {
-            ActionHead::Categorical { n } => softmax_backward(&c.u, &g_u, n),
+            ActionHead::Categorical { n } => softmax_backward(&c.u, &g_u, n, 1.0),
             ActionHead::Gaussian { .. } => g_u,
         };
         let mut g_h = g_h1;
