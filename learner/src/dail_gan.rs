@@ -109,6 +109,7 @@
 
 use dail_common::logits::{argmax, sigmoid, softmax_backward, softmax_in_place, softplus};
 use dail_common::nn::{Adam, Mlp};
+use dail_common::normalizer::RunningMeanStd;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -116,8 +117,6 @@ use serde::{Deserialize, Serialize};
 const OBS_CLIP: f32 = 10.0;
 /// `‖d‖` in `L_F` is `sqrt(‖d‖² + NORM_EPS)`, so its gradient exists at `d = 0`.
 const NORM_EPS: f64 = 1e-8;
-/// Variance floor of the observation normaliser.
-const VAR_EPS: f64 = 1e-8;
 /// Output-layer gain of the orthogonal init of F, G and D.
 const OUT_GAIN: f32 = 1.0;
 
@@ -230,7 +229,7 @@ struct Slots {
     obs: usize,
     /// First action slot.
     act: usize,
-    /// First entry of this domain's observations in [`ObsStats`].
+    /// First entry of this domain's observations in the observation statistics.
     stats: usize,
 }
 
@@ -242,7 +241,7 @@ struct Layout {
     flag: Option<usize>,
     expert: Slots,
     learner: Slots,
-    /// Entries of [`ObsStats`].
+    /// Entries of the observation statistics (one per observation slot).
     stats_len: usize,
 }
 
@@ -297,61 +296,6 @@ impl Layout {
     }
 }
 
-/// Running mean and (population) variance per observation slot, each with its own count
-/// (Chan et al.'s parallel update), so shared slots pool the rows of both domains.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ObsStats {
-    /// Mean per slot.
-    pub mean: Vec<f64>,
-    /// Variance per slot.
-    pub var: Vec<f64>,
-    /// Rows folded into each slot.
-    pub count: Vec<f64>,
-}
-
-impl ObsStats {
-    fn new(n: usize) -> Self {
-        Self {
-            mean: vec![0.0; n],
-            var: vec![1.0; n],
-            count: vec![0.0; n],
-        }
-    }
-
-    /// Folds in `rows` observations of `dim` values into slots `off..off + dim`.
-    fn update(&mut self, off: usize, obs: &[f32], dim: usize, rows: usize) {
-        if rows == 0 {
-            return;
-        }
-        let n = rows as f64;
-        for i in 0..dim {
-            let col = obs
-                .iter()
-                .skip(i)
-                .step_by(dim)
-                .take(rows)
-                .map(|&x| f64::from(x));
-            let bmean = col.clone().sum::<f64>() / n;
-            let bvar = col.map(|x| (x - bmean) * (x - bmean)).sum::<f64>() / n;
-            let k = off + i;
-            let c = self.count[k];
-            let tot = c + n;
-            let delta = bmean - self.mean[k];
-            let m2 = if c > 0.0 { self.var[k] * c } else { 0.0 }
-                + bvar * n
-                + delta * delta * c * n / tot;
-            self.mean[k] += delta * n / tot;
-            self.var[k] = m2 / tot;
-            self.count[k] = tot;
-        }
-    }
-
-    fn normalise(&self, k: usize, x: f32) -> f32 {
-        let z = (f64::from(x) - self.mean[k]) / (self.var[k] + VAR_EPS).sqrt();
-        (z as f32).clamp(-OBS_CLIP, OBS_CLIP)
-    }
-}
-
 /// Everything [`DailGan`] learns, for checkpoints (serde).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DailGanState {
@@ -367,8 +311,9 @@ pub struct DailGanState {
     pub adam_generator: Adam,
     /// Adam state of D.
     pub adam_discriminator: Adam,
-    /// Observation normaliser.
-    pub obs_stats: ObsStats,
+    /// Observation statistics per input slot (serialised `{mean, var, count}`, one count per
+    /// slot).
+    pub obs_stats: RunningMeanStd,
 }
 
 /// Diagnostics of one [`DailGan::train`] call, averaged over its steps. Probabilities are of
@@ -464,7 +409,7 @@ pub struct DailGan {
     adam_f: Adam,
     adam_g: Adam,
     adam_d: Adam,
-    obs_stats: ObsStats,
+    obs_stats: RunningMeanStd,
 }
 
 impl DailGan {
@@ -516,7 +461,7 @@ impl DailGan {
             adam_f: Adam::new(f.num_params(), cfg.lr),
             adam_g: Adam::new(g.num_params(), cfg.lr),
             adam_d: Adam::new(d.num_params(), cfg.lr),
-            obs_stats: ObsStats::new(layout.stats_len),
+            obs_stats: RunningMeanStd::with_count(layout.stats_len, 0.0),
             cfg,
             expert,
             learner,
@@ -560,7 +505,7 @@ impl DailGan {
             for (tr, side) in [(expert, Side::Expert), (learner, Side::Learner)] {
                 let dim = self.dims(side).obs_dim;
                 let off = self.layout.slots(side).stats;
-                self.obs_stats.update(off, tr.obs, dim, tr.len);
+                self.obs_stats.update_dims(off, dim, tr.obs, dim, tr.len);
             }
         }
         let prep = self.prepare(expert, learner);
@@ -676,10 +621,7 @@ impl DailGan {
                 return Err(format!("{name}: Adam state has the wrong length"));
             }
         }
-        if s.obs_stats.mean.len() != self.layout.stats_len
-            || s.obs_stats.var.len() != self.layout.stats_len
-            || s.obs_stats.count.len() != self.layout.stats_len
-        {
+        if !s.obs_stats.has_dim(self.layout.stats_len) {
             return Err("obs_stats: wrong length".into());
         }
         let ok = "checked above";
@@ -735,7 +677,7 @@ impl DailGan {
             let s = &tr.obs[r * od..(r + 1) * od];
             for (i, (dst, &v)) in row[slots.obs..slots.obs + od].iter_mut().zip(s).enumerate() {
                 *dst = if self.cfg.normalize_obs {
-                    self.obs_stats.normalise(slots.stats + i, v)
+                    self.obs_stats.normalize(slots.stats + i, v, OBS_CLIP)
                 } else {
                     v
                 };
@@ -1450,12 +1392,12 @@ mod tests {
 
     #[test]
     fn observation_statistics_pool_batches_per_slot() {
-        let mut s = ObsStats::new(3);
+        let mut s = RunningMeanStd::with_count(3, 0.0);
         let a = [1.0f32, 10.0, 2.0, 20.0, 3.0, 30.0];
         let b = [4.0f32, 40.0];
-        s.update(1, &a, 2, 3);
-        s.update(1, &b, 2, 1);
-        s.update(0, &[7.0], 1, 1);
+        s.update_dims(1, 2, &a, 2, 3);
+        s.update_dims(1, 2, &b, 2, 1);
+        s.update_dims(0, 1, &[7.0], 1, 1);
         let all0 = [1.0, 2.0, 3.0, 4.0];
         let m: f64 = all0.iter().sum::<f64>() / 4.0;
         let v: f64 = all0.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / 4.0;
@@ -1463,8 +1405,8 @@ mod tests {
         assert!((s.mean[2] - 25.0).abs() < 1e-12 && (s.var[2] - 125.0).abs() < 1e-9);
         assert_eq!((s.mean[0], s.var[0], s.count[0]), (7.0, 0.0, 1.0));
         assert_eq!(s.count[1], 4.0);
-        assert!((s.normalise(1, 2.5) - 0.0).abs() < 1e-6);
-        assert_eq!(s.normalise(0, 8.0), OBS_CLIP);
+        assert!((s.normalize(1, 2.5, OBS_CLIP) - 0.0).abs() < 1e-6);
+        assert_eq!(s.normalize(0, 8.0, OBS_CLIP), OBS_CLIP);
     }
 
     #[test]
