@@ -10,9 +10,10 @@
 //! # Files
 //!
 //! One checkpoint is one file `ckpt-<update:08>.safetensors` (e.g. `ckpt-00001200.safetensors`)
-//! in `<run dir>/checkpoints/`. [`Checkpoint::write`] writes it atomically: the bytes go to
-//! `ckpt-<update:08>.safetensors.<pid>.tmp` in the same directory, the file is fsynced, renamed
-//! over the final name, and the directory is fsynced. A crash therefore leaves either the old set
+//! in `<run dir>/checkpoints/`. [`Checkpoint::write`] writes it atomically
+//! ([`crate::atomic_write`]): the bytes go to `ckpt-<update:08>.safetensors.<random>.tmp` in the
+//! same directory, the file is fsynced, renamed over the final name, and the directory is
+//! fsynced. A crash therefore leaves either the old set
 //! of checkpoints or the new one, plus at most a `*.tmp` file that [`list`] ignores and the next
 //! write deletes. After the rename all but the newest `keep` checkpoints are deleted.
 //!
@@ -79,11 +80,13 @@
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
-use std::io::{ErrorKind, Write};
+use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::TensorInfo;
 use safetensors::{Dtype, SafeTensors, View};
+
+use crate::atomic_write::write_atomic;
 
 /// The format version this build writes and the newest it reads.
 pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
@@ -388,22 +391,7 @@ impl Checkpoint {
         let path = dir.join(file_name(self.update));
         let bytes = self.encode(&path, CHECKPOINT_FORMAT_VERSION)?;
         fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        let tmp_name = format!("{}.{}.tmp", file_name(self.update), std::process::id());
-        let tmp = dir.join(&tmp_name);
-        let written = (|| {
-            let mut f = fs::File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()
-        })();
-        if let Err(e) = written {
-            let _ = fs::remove_file(&tmp);
-            return Err(io_err(&tmp, e));
-        }
-        if let Err(e) = fs::rename(&tmp, &path) {
-            let _ = fs::remove_file(&tmp);
-            return Err(io_err(&path, format!("rename from {tmp_name}: {e}")));
-        }
-        sync_dir(dir)?;
+        write_atomic(&path, &bytes).map_err(|e| io_err(&path, e))?;
 
         let mut removed = false;
         let entries = fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
@@ -637,13 +625,7 @@ fn declared_data_len(header: &[u8]) -> Option<u64> {
 
 /// Makes a rename or deletion in `dir` durable.
 fn sync_dir(dir: &Path) -> Result<(), CheckpointError> {
-    #[cfg(unix)]
-    fs::File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(|e| io_err(dir, format!("fsync of directory: {e}")))?;
-    #[cfg(not(unix))]
-    let _ = dir;
-    Ok(())
+    crate::atomic_write::sync_dir(dir).map_err(|e| io_err(dir, format!("fsync of directory: {e}")))
 }
 
 /// Deletes a file; one already gone is fine.

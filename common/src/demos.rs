@@ -57,12 +57,14 @@
 //! the dtypes above (`float32` / `int64`) and a metadata file beside them.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Dimension, OwnedRepr};
 use ndarray_npy::{NpzReader, NpzWriter, ReadNpyError, ReadNpzError, ReadableElement};
 use serde::{Deserialize, Serialize};
+
+use crate::atomic_write::write_atomic;
 
 /// Version of the demonstration format (arrays and metadata keys). Bump on any change.
 pub const FORMAT_VERSION: u32 = 1;
@@ -564,38 +566,32 @@ impl Demos {
         let starts = ArrayView1::from(&self.episode_starts[..]);
         let lengths = ArrayView1::from(&self.episode_lengths[..]);
 
-        write_atomically(path, |file| {
-            let mut npz = NpzWriter::new(file);
-            let werr = |key: &str, e: ndarray_npy::WriteNpzError| DemoError::Io {
-                path: path.to_path_buf(),
-                msg: one_line(format!("cannot write array `{key}`: {e}")),
-            };
-            npz.add_array(KEY_OBSERVATIONS, &obs)
-                .map_err(|e| werr(KEY_OBSERVATIONS, e))?;
-            npz.add_array(KEY_ACTIONS, &act)
-                .map_err(|e| werr(KEY_ACTIONS, e))?;
-            npz.add_array(KEY_REWARDS, &rew)
-                .map_err(|e| werr(KEY_REWARDS, e))?;
-            npz.add_array(KEY_EPISODE_STARTS, &starts)
-                .map_err(|e| werr(KEY_EPISODE_STARTS, e))?;
-            npz.add_array(KEY_EPISODE_LENGTHS, &lengths)
-                .map_err(|e| werr(KEY_EPISODE_LENGTHS, e))?;
-            let file = npz.finish().map_err(|e| werr("(finish)", e))?;
-            file.flush()
-                .map_err(|e| io_error(path, "write the demonstration file", e))
-        })?;
+        let werr = |key: &str, e: ndarray_npy::WriteNpzError| DemoError::Io {
+            path: path.to_path_buf(),
+            msg: one_line(format!("cannot write array `{key}`: {e}")),
+        };
+        let mut npz = NpzWriter::new(Cursor::new(Vec::new()));
+        npz.add_array(KEY_OBSERVATIONS, &obs)
+            .map_err(|e| werr(KEY_OBSERVATIONS, e))?;
+        npz.add_array(KEY_ACTIONS, &act)
+            .map_err(|e| werr(KEY_ACTIONS, e))?;
+        npz.add_array(KEY_REWARDS, &rew)
+            .map_err(|e| werr(KEY_REWARDS, e))?;
+        npz.add_array(KEY_EPISODE_STARTS, &starts)
+            .map_err(|e| werr(KEY_EPISODE_STARTS, e))?;
+        npz.add_array(KEY_EPISODE_LENGTHS, &lengths)
+            .map_err(|e| werr(KEY_EPISODE_LENGTHS, e))?;
+        let bytes = npz.finish().map_err(|e| werr("(finish)", e))?.into_inner();
+        write_atomic(path, &bytes)
+            .map_err(|e| io_error(path, "write the demonstration file", e))?;
 
         let mpath = meta_path(path);
         let json = serde_json::to_string_pretty(&self.meta).map_err(|e| DemoError::Metadata {
             path: mpath.clone(),
             msg: one_line(e),
         })?;
-        write_atomically(&mpath, |file| {
-            file.write_all(json.as_bytes())
-                .and_then(|()| file.write_all(b"\n"))
-                .and_then(|()| file.flush())
-                .map_err(|e| io_error(&mpath, "write the metadata file", e))
-        })
+        write_atomic(&mpath, format!("{json}\n").as_bytes())
+            .map_err(|e| io_error(&mpath, "write the metadata file", e))
     }
 
     /// Reads `path` and its metadata [`meta_path`]`(path)`, checks the metadata against `expect`
@@ -801,31 +797,6 @@ fn first_non_finite(path: &Path, name: &str, data: &[f32], dim: usize) -> Result
             ))
         }
     }
-}
-
-/// Writes `path` through `write` into a temporary file beside it, then renames it into place;
-/// on failure the temporary file is removed and `path` is untouched.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> Result<(), DemoError>,
-) -> Result<(), DemoError> {
-    let mut tmp_name = path.as_os_str().to_owned();
-    tmp_name.push(format!(".tmp-{}", std::process::id()));
-    let tmp = PathBuf::from(tmp_name);
-    let result = (|| {
-        let file = File::create(&tmp).map_err(|e| io_error(&tmp, "create", e))?;
-        let mut out = BufWriter::new(file);
-        write(&mut out)?;
-        let file = out
-            .into_inner()
-            .map_err(|e| io_error(&tmp, "write", e.into_error()))?;
-        file.sync_all().map_err(|e| io_error(&tmp, "sync", e))?;
-        std::fs::rename(&tmp, path).map_err(|e| io_error(path, "rename the written file", e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! Shared pieces of DAIL-GAN: configuration, wire messages, transport and networks.
 //!
+//! - [`atomic_write`]: every file reaches its name atomically (temporary file, fsync, rename);
 //! - [`checkpoint`]: learner checkpoints (safetensors + JSON metadata, one checksum, atomic);
 //! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
 //! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
@@ -12,6 +13,7 @@
 //! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
 //! - [`normalizer`]: running observation statistics shared by learner and actors;
 //! - [`policy`]: the stochastic policy (categorical / diagonal Gaussian) and its Fisher products.
+pub mod atomic_write;
 pub mod checkpoint;
 pub mod config;
 pub mod config_doc;

@@ -12,6 +12,7 @@ use std::sync::Once;
 
 use anyhow::{anyhow, bail, Context, Result};
 use dail_actor::env::env_spec;
+use dail_common::atomic_write::write_atomic;
 use dail_common::config::Config;
 use dail_common::demos::{DemoExpectation, Demos};
 use dail_learner::learner::final_eval_seed;
@@ -392,21 +393,19 @@ fn render(out: &Path, size: (u32, u32), draw: impl FnOnce(&mut [u8]) -> DrawResu
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
     }
-    let tmp = out.with_extension("png.tmp");
-    let write = || -> std::result::Result<(), Box<dyn std::error::Error>> {
-        let file = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
-        let mut enc = png::Encoder::new(file, size.0, size.1);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Best);
-        enc.set_filter(png::FilterType::Paeth);
+    let mut bytes = Vec::new();
+    let mut enc = png::Encoder::new(&mut bytes, size.0, size.1);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_filter(png::FilterType::Paeth);
+    let encode = || -> std::result::Result<(), png::EncodingError> {
         let mut w = enc.write_header()?;
         w.write_image_data(&buf)?;
-        w.finish()?;
-        Ok(())
+        w.finish()
     };
-    write().map_err(|e| anyhow!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, out).with_context(|| out.display().to_string())
+    encode().with_context(|| format!("{}: PNG encoding", out.display()))?;
+    write_atomic(out, &bytes).with_context(|| out.display().to_string())
 }
 
 /// Font size of the legend.

@@ -5,6 +5,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use dail_common::atomic_write::write_atomic;
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use serde::{Deserialize, Serialize};
@@ -101,9 +102,7 @@ pub fn write_metrics_csv(dir: &Path) -> Result<usize, LearnerError> {
         out.push('\n');
     }
     let path = dir.join(METRICS_CSV);
-    let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, out).map_err(|e| LearnerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| LearnerError::io(&path, e))?;
+    write_atomic(&path, out.as_bytes()).map_err(|e| LearnerError::io(&path, e))?;
     Ok(records.len())
 }
 
@@ -194,12 +193,10 @@ pub fn peak_rss_mib() -> f64 {
     ru.ru_maxrss as f64 / 1024.0
 }
 
-/// Writes `value` as pretty JSON to `path` atomically (temporary file, then rename).
+/// Writes `value` as pretty JSON to `path` atomically ([`write_atomic`]).
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), LearnerError> {
-    let tmp = path.with_extension("json.tmp");
     let text = serde_json::to_string_pretty(value).map_err(|e| LearnerError::io(path, e))?;
-    std::fs::write(&tmp, text + "\n").map_err(|e| LearnerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| LearnerError::io(path, e))
+    write_atomic(path, (text + "\n").as_bytes()).map_err(|e| LearnerError::io(path, e))
 }
 
 /// Reads JSON from `path`.
