@@ -88,31 +88,23 @@ pub fn write_metrics_csv(dir: &Path) -> Result<usize, LearnerError> {
         .copied()
         .chain(rest.iter().map(|k| k.as_str()))
         .collect();
-    let mut out = columns.join(",") + "\n";
-    for r in &records {
-        let cells: Vec<String> = columns
-            .iter()
-            .map(|c| match r.get(*c) {
-                None | Some(serde_json::Value::Null) => String::new(),
-                Some(serde_json::Value::String(s)) => csv_quote(s),
-                Some(v) => csv_quote(&v.to_string()),
-            })
-            .collect();
-        out.push_str(&cells.join(","));
-        out.push('\n');
-    }
     let path = dir.join(METRICS_CSV);
-    write_atomic(&path, out.as_bytes()).map_err(|e| LearnerError::io(&path, e))?;
-    Ok(records.len())
-}
-
-/// A CSV cell (RFC 4180 quoting when needed).
-fn csv_quote(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
+    let io = |e: csv::Error| LearnerError::io(&path, e);
+    let mut out = csv::Writer::from_writer(Vec::new());
+    out.write_record(&columns).map_err(io)?;
+    for r in &records {
+        out.write_record(columns.iter().map(|c| match r.get(*c) {
+            None | Some(serde_json::Value::Null) => String::new(),
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(v) => v.to_string(),
+        }))
+        .map_err(io)?;
     }
+    let bytes = out
+        .into_inner()
+        .map_err(|e| LearnerError::io(&path, e.into_error()))?;
+    write_atomic(&path, &bytes).map_err(|e| LearnerError::io(&path, e))?;
+    Ok(records.len())
 }
 
 /// A saved policy: flat parameters and the observation normaliser it is used with.
