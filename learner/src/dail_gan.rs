@@ -111,6 +111,7 @@ use dail_common::logits::{argmax, sigmoid, softmax_backward, softmax_in_place, s
 use dail_common::nn::{Adam, Mlp};
 use dail_common::normalizer::RunningMeanStd;
 use rand::Rng;
+use rand_distr::{Distribution, Gumbel};
 use serde::{Deserialize, Serialize};
 
 /// Normalised observations are clipped to ±this (as SB3's `VecNormalize`).
@@ -695,11 +696,11 @@ impl DailGan {
     fn gumbel_noise(&self, rows: usize, rng: &mut impl Rng) -> Vec<f32> {
         match (&self.learner.action, self.cfg.discrete_actions) {
             (ActionKind::Discrete(_), DiscreteActionMode::Softmax) => Vec::new(),
-            (ActionKind::Discrete(n), _) => (0..rows * n)
-                .map(|_| {
-                    let u: f64 = rng.gen_range(1e-12..1.0);
-                    (-(-u.ln()).ln()) as f32
-                })
+            (ActionKind::Discrete(n), _) => Gumbel::new(0.0f64, 1.0)
+                .expect("unit scale is valid")
+                .sample_iter(&mut *rng)
+                .take(rows * n)
+                .map(|g| g as f32)
                 .collect(),
             (ActionKind::Continuous { .. }, _) => Vec::new(),
         }
