@@ -12,8 +12,8 @@ pub enum ActorError {
     #[error(transparent)]
     Common(#[from] dail_common::CommonError),
     /// Demonstrations could not be collected.
-    #[error("demos: {0}")]
-    Demos(String),
+    #[error("demos")]
+    Demos(#[source] crate::expert::ExpertError),
     /// Weights of the wrong shape or another run arrived.
     #[error("actor {actor}: {msg}")]
     BadWeights {

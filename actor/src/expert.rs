@@ -27,6 +27,50 @@ use crate::error::ActorError;
 use crate::eval::SUCCESS_STEPS;
 use crate::seeding::{purpose, stream};
 
+/// Why expert demonstrations could not be collected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExpertError {
+    /// Too few rollouts met the env's success rule.
+    #[error(
+        "only {succeeded} of {attempts} expert episodes in {env} met the success rule ({rule}); \
+         {needed} needed{hint}"
+    )]
+    TooFewSuccesses {
+        /// The environment.
+        env: String,
+        /// Episodes kept.
+        succeeded: usize,
+        /// Episodes rolled out.
+        attempts: usize,
+        /// Episodes asked for.
+        needed: usize,
+        /// The success rule.
+        rule: String,
+        /// What to do about it (may be empty).
+        hint: &'static str,
+    },
+    /// A policy or recorded demonstrations have other dimensions than the env.
+    #[error("{what} has {} observations and {} actions, {env} {} and {}", got.0, got.1, want.0, want.1)]
+    Shape {
+        /// What does not fit.
+        what: &'static str,
+        /// Its observation and action dimensions.
+        got: (usize, usize),
+        /// The environment.
+        env: String,
+        /// The env's observation and action dimensions.
+        want: (usize, usize),
+    },
+    /// More demonstrations asked for than the file holds.
+    #[error("{asked} demonstrations asked for, the file holds {held}")]
+    TooFewDemos {
+        /// Demonstrations asked for.
+        asked: usize,
+        /// Demonstrations in the file.
+        held: usize,
+    },
+}
+
 /// Steps at the end of a Pendulum episode that must be upright.
 pub const PENDULUM_UPRIGHT_STEPS: usize = 50;
 /// Minimum cos θ counted as upright.
@@ -137,7 +181,21 @@ pub fn collect(
         choose,
     );
     c.map_err(|e| match e {
-        ActorError::Demos(m) => ActorError::Demos(format!("{m} — train the expert longer")),
+        ActorError::Demos(ExpertError::TooFewSuccesses {
+            env,
+            succeeded,
+            attempts,
+            needed,
+            rule,
+            ..
+        }) => ActorError::Demos(ExpertError::TooFewSuccesses {
+            env,
+            succeeded,
+            attempts,
+            needed,
+            rule,
+            hint: " — train the expert longer",
+        }),
         other => other,
     })
 }
@@ -155,13 +213,12 @@ pub fn collect_dapg(
 ) -> Result<Collected, ActorError> {
     let spec = crate::env::env_spec(env_id)?;
     if policy.obs_dim() != spec.obs_dim || policy.act_dim() != spec.action_space.dim() {
-        return Err(ActorError::Demos(format!(
-            "the DAPG policy has {} observations and {} actions, {env_id} {} and {}",
-            policy.obs_dim(),
-            policy.act_dim(),
-            spec.obs_dim,
-            spec.action_space.dim()
-        )));
+        return Err(ActorError::Demos(ExpertError::Shape {
+            what: "the DAPG policy",
+            got: (policy.obs_dim(), policy.act_dim()),
+            env: spec.id.to_string(),
+            want: (spec.obs_dim, spec.action_space.dim()),
+        }));
     }
     collect_with(
         env_id,
@@ -226,11 +283,14 @@ fn collect_with(
         }
     }
     if demos.episodes() < episodes {
-        return Err(ActorError::Demos(format!(
-            "only {} of {attempts} expert episodes in {env_id} met the success rule ({}); {episodes} needed",
-            demos.episodes(),
-            success_criterion(env_id)
-        )));
+        return Err(ActorError::Demos(ExpertError::TooFewSuccesses {
+            env: env_id.to_string(),
+            succeeded: demos.episodes(),
+            attempts,
+            needed: episodes,
+            rule: success_criterion(env_id).to_string(),
+            hint: "",
+        }));
     }
     finish(&mut demos);
     Ok(Collected { demos, attempts })
@@ -267,16 +327,18 @@ pub fn door_human(
     let spec = env.spec().clone();
     let (od, ad) = (spec.obs_dim, spec.action_space.dim());
     if human.obs_dim != od || human.act_dim != ad {
-        return Err(ActorError::Demos(format!(
-            "the human demonstrations have {} observations and {} actions, {id} {od} and {ad}",
-            human.obs_dim, human.act_dim
-        )));
+        return Err(ActorError::Demos(ExpertError::Shape {
+            what: "the human demonstrations",
+            got: (human.obs_dim, human.act_dim),
+            env: id.to_string(),
+            want: (od, ad),
+        }));
     }
     if episodes > human.episodes() {
-        return Err(ActorError::Demos(format!(
-            "{episodes} demonstrations asked for, the file holds {}",
-            human.episodes()
-        )));
+        return Err(ActorError::Demos(ExpertError::TooFewDemos {
+            asked: episodes,
+            held: human.episodes(),
+        }));
     }
     let criterion = format!(
         "none: the first {episodes} of {} human demonstrations, re-simulated whole; {}",

@@ -108,12 +108,15 @@ const MAX_HEADER_LEN: u64 = 100_000_000;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// The file or directory could not be read, written, renamed, synced or deleted.
-    #[error("checkpoint {}: I/O error: {msg}", path.display())]
+    #[error("checkpoint {}: cannot {what}", path.display())]
     Io {
         /// The file or directory.
         path: PathBuf,
+        /// What was being done (`read`, `write`, `delete`, …).
+        what: &'static str,
         /// The OS error.
-        msg: String,
+        #[source]
+        source: std::io::Error,
     },
     /// The file is shorter than its header says: the write was cut off or the file was cut.
     #[error("checkpoint {}: truncated ({msg})", path.display())]
@@ -169,7 +172,7 @@ pub enum CheckpointError {
         msg: String,
     },
     /// [`newest_valid`] found checkpoint files but none of them verifies.
-    #[error("checkpoint directory {}: none of {count} checkpoints verifies; newest: {newest}",
+    #[error("checkpoint directory {}: none of {count} checkpoints verifies; the newest",
         path.display())]
     NoneValid {
         /// The directory.
@@ -177,7 +180,8 @@ pub enum CheckpointError {
         /// How many checkpoint files it holds.
         count: usize,
         /// The error of the newest one.
-        newest: String,
+        #[source]
+        newest: Box<CheckpointError>,
     },
 }
 
@@ -186,10 +190,11 @@ fn one_line(msg: impl std::fmt::Display) -> String {
     msg.to_string().replace(['\n', '\r'], " ")
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
+fn io_err(path: &Path, what: &'static str, source: std::io::Error) -> CheckpointError {
     CheckpointError::Io {
         path: path.to_path_buf(),
-        msg: one_line(e),
+        what,
+        source,
     }
 }
 
@@ -390,13 +395,13 @@ impl Checkpoint {
     pub fn write(&self, dir: &Path, keep: usize) -> Result<PathBuf, CheckpointError> {
         let path = dir.join(file_name(self.update));
         let bytes = self.encode(&path, CHECKPOINT_FORMAT_VERSION)?;
-        fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        write_atomic(&path, &bytes).map_err(|e| io_err(&path, e))?;
+        fs::create_dir_all(dir).map_err(|e| io_err(dir, "create the directory", e))?;
+        write_atomic(&path, &bytes).map_err(|e| io_err(&path, "write", e))?;
 
         let mut removed = false;
-        let entries = fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
+        let entries = fs::read_dir(dir).map_err(|e| io_err(dir, "list", e))?;
         for entry in entries {
-            let entry = entry.map_err(|e| io_err(dir, e))?;
+            let entry = entry.map_err(|e| io_err(dir, "list", e))?;
             let name = entry.file_name();
             if name.to_str().is_some_and(is_tmp_name) {
                 remove(&entry.path())?;
@@ -423,7 +428,7 @@ impl Checkpoint {
             ErrorKind::NotFound => CheckpointError::Missing {
                 path: path.to_path_buf(),
             },
-            _ => io_err(path, e),
+            _ => io_err(path, "read", e),
         })?;
         Self::decode(&bytes, path, expect)
     }
@@ -625,13 +630,13 @@ fn declared_data_len(header: &[u8]) -> Option<u64> {
 
 /// Makes a rename or deletion in `dir` durable.
 fn sync_dir(dir: &Path) -> Result<(), CheckpointError> {
-    crate::atomic_write::sync_dir(dir).map_err(|e| io_err(dir, format!("fsync of directory: {e}")))
+    crate::atomic_write::sync_dir(dir).map_err(|e| io_err(dir, "fsync the directory", e))
 }
 
 /// Deletes a file; one already gone is fine.
 fn remove(path: &Path) -> Result<(), CheckpointError> {
     match fs::remove_file(path) {
-        Err(e) if e.kind() != ErrorKind::NotFound => Err(io_err(path, format!("delete: {e}"))),
+        Err(e) if e.kind() != ErrorKind::NotFound => Err(io_err(path, "delete", e)),
         _ => Ok(()),
     }
 }
@@ -644,11 +649,11 @@ pub fn list(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
     let entries = match fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(io_err(dir, e)),
+        Err(e) => return Err(io_err(dir, "list", e)),
     };
     let mut found = Vec::new();
     for entry in entries {
-        let entry = entry.map_err(|e| io_err(dir, e))?;
+        let entry = entry.map_err(|e| io_err(dir, "list", e))?;
         let Some(update) = entry.file_name().to_str().and_then(parse_file_name) else {
             continue;
         };
@@ -690,12 +695,12 @@ pub fn newest_valid(
             Err(e) => return Err(e),
         }
     }
-    match skipped.first() {
+    match skipped.into_iter().next() {
         None => Ok(None),
         Some(newest) => Err(CheckpointError::NoneValid {
             path: dir.to_path_buf(),
             count,
-            newest: newest.to_string(),
+            newest: Box::new(newest),
         }),
     }
 }

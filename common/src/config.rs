@@ -93,19 +93,25 @@ impl DomainConfig {
 
     /// Checks the values against the environment `env_id` of this domain; `key` names the
     /// section in the error.
-    fn validate(&self, key: &str, env_id: &str) -> Result<(), String> {
+    fn validate(&self, key: &str, env_id: &str) -> Result<(), CommonError> {
+        let bad = |msg: String| {
+            Err(CommonError::Config {
+                origin: "config".into(),
+                msg,
+            })
+        };
         for (name, v, env) in [
             ("door_panel_friction", self.door_panel_friction, DOOR_ENV),
             ("hammer_object_mass", self.hammer_object_mass, HAMMER_ENV),
         ] {
             let Some(v) = v else { continue };
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
+                return bad(format!(
                     "`{key}.{name}` must be finite and positive, got {v}"
                 ));
             }
             if env_id != env {
-                return Err(format!(
+                return bad(format!(
                     "`{key}.{name}` applies to {env} only, this domain is {env_id}"
                 ));
             }
@@ -626,9 +632,9 @@ impl Config {
         origin: &str,
         default_task: &str,
     ) -> Result<Self, CommonError> {
-        let value: toml::Value = toml::from_str(text).map_err(|e| CommonError::Config {
+        let value: toml::Value = toml::from_str(text).map_err(|source| CommonError::Toml {
             origin: origin.to_string(),
-            msg: one_line(&e.to_string()),
+            source,
         })?;
         let task = value
             .get("task")
@@ -641,18 +647,18 @@ impl Config {
             .unwrap_or("trpo")
             .to_string();
         let mut base =
-            toml::Value::try_from(Config::for_task_algo(&task, &algo)?).map_err(|e| {
-                CommonError::Config {
-                    origin: origin.to_string(),
-                    msg: e.to_string(),
+            toml::Value::try_from(Config::for_task_algo(&task, &algo)?).map_err(|source| {
+                CommonError::TomlWrite {
+                    what: format!("the defaults of task {task}"),
+                    source,
                 }
             })?;
         merge(&mut base, value);
         let cfg: Config = base
             .try_into()
-            .map_err(|e: toml::de::Error| CommonError::Config {
+            .map_err(|source: toml::de::Error| CommonError::Toml {
                 origin: origin.to_string(),
-                msg: one_line(&e.to_string()),
+                source,
             })?;
         cfg.validate()?;
         Ok(cfg)
@@ -660,9 +666,9 @@ impl Config {
 
     /// Reads and parses a config file.
     pub fn load(path: &Path, default_task: &str) -> Result<Self, CommonError> {
-        let text = std::fs::read_to_string(path).map_err(|e| CommonError::Io {
+        let text = std::fs::read_to_string(path).map_err(|source| CommonError::Io {
             path: path.display().to_string(),
-            msg: e.to_string(),
+            source,
         })?;
         Self::from_toml_str(&text, &path.display().to_string(), default_task)
     }
@@ -765,15 +771,9 @@ impl Config {
         {
             return bad("bc", "epochs, minibatch and lr must be positive");
         }
-        if let Err(e) = self.dail_gan.validate() {
-            return bad("dail_gan", &e);
-        }
-        if let Err(e) = self.gail.validate() {
-            return bad("gail", &e);
-        }
-        if let Err(e) = self.gama_pa.validate() {
-            return bad("gama_pa", &e);
-        }
+        self.dail_gan.validate_as("dail_gan")?;
+        self.gail.validate_as("gail")?;
+        self.gama_pa.validate()?;
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");
         }
@@ -789,12 +789,7 @@ impl Config {
             ("expert_domain", &self.expert_domain, t.expert_env),
             ("learner_domain", &self.learner_domain, t.learner_env),
         ] {
-            if let Err(e) = d.validate(key, env) {
-                return Err(CommonError::Config {
-                    origin: "config".into(),
-                    msg: e,
-                });
-            }
+            d.validate(key, env)?;
         }
         Ok(())
     }
@@ -864,7 +859,9 @@ mod tests {
     #[test]
     fn unknown_key_is_named() {
         let e = Config::from_toml_str("[trpo]\nmax_kll = 0.1\n", "x.toml", "cartpole").unwrap_err();
-        let s = e.to_string();
+        // The file is the message, the parser's error (naming the key) its source.
+        assert_eq!(e.to_string(), "x.toml");
+        let s = one_line(&std::error::Error::source(&e).unwrap().to_string());
         assert!(s.contains("max_kll"), "{s}");
         assert!(!s.contains('\n'), "{s}");
     }
@@ -872,7 +869,8 @@ mod tests {
     #[test]
     fn wrong_type_is_named() {
         let e = Config::from_toml_str("seed = \"zero\"\n", "x.toml", "cartpole").unwrap_err();
-        assert!(e.to_string().contains("seed"), "{e}");
+        let source = std::error::Error::source(&e).unwrap().to_string();
+        assert!(source.contains("seed"), "{source}");
     }
 
     #[test]

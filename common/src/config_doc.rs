@@ -14,6 +14,7 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 
 use crate::config::Config;
+use crate::error::CommonError;
 
 /// The source files whose structs and enums make up [`Config`].
 pub const SOURCES: [&str; 4] = [
@@ -212,13 +213,13 @@ fn table(
     fields: &[Field],
     t: &toml::Table,
     prefix: &str,
-) -> Result<(), String> {
+) -> Result<(), CommonError> {
     for f in fields {
         if docs.structs.contains_key(Docs::type_name(&f.ty)) {
             continue;
         }
         if f.doc.is_empty() {
-            return Err(format!("`{prefix}{}` has no doc comment", f.name));
+            return Err(doc_err(format!("`{prefix}{}` has no doc comment", f.name)));
         }
         comment(out, &f.doc, "");
         if let Some(vs) = docs.enums.get(Docs::type_name(&f.ty)) {
@@ -244,9 +245,9 @@ fn table(
         let st = t
             .get(&f.name)
             .and_then(toml::Value::as_table)
-            .ok_or_else(|| format!("`{name}` is not a table"))?;
+            .ok_or_else(|| doc_err(format!("`{name}` is not a table")))?;
         if f.doc.is_empty() {
-            return Err(format!("`{name}` has no doc comment"));
+            return Err(doc_err(format!("`{name}` has no doc comment")));
         }
         let _ = writeln!(out);
         comment(out, &f.doc, "");
@@ -256,9 +257,9 @@ fn table(
     // Keys the structs do not know (a field whose struct is in a file missing from SOURCES).
     for k in t.keys() {
         if !fields.iter().any(|f| &f.name == k) {
-            return Err(format!(
+            return Err(doc_err(format!(
                 "`{prefix}{k}` has no doc comment (is its struct's file in config_doc::SOURCES?)"
-            ));
+            )));
         }
     }
     Ok(())
@@ -266,14 +267,19 @@ fn table(
 
 /// `cfg` as TOML with every key documented, under a `header` of comment lines. Loading the text
 /// gives `cfg` back. Fails, naming the key, when a key has no doc comment.
-pub fn documented_toml(cfg: &Config, header: &str) -> Result<String, String> {
+pub fn documented_toml(cfg: &Config, header: &str) -> Result<String, CommonError> {
     let docs = Docs::parse(&SOURCES);
     let fields = docs
         .structs
         .get("Config")
-        .ok_or("struct Config not found in config_doc::SOURCES")?;
-    let v = toml::Value::try_from(cfg).map_err(|e| e.to_string())?;
-    let t = v.as_table().ok_or("config is not a table")?;
+        .ok_or_else(|| doc_err("struct Config not found in config_doc::SOURCES".into()))?;
+    let v = toml::Value::try_from(cfg).map_err(|source| CommonError::TomlWrite {
+        what: format!("the config of task {}", cfg.task),
+        source,
+    })?;
+    let t = v
+        .as_table()
+        .ok_or_else(|| doc_err("the config is not a table".into()))?;
     let mut out = String::new();
     for l in header.lines() {
         comment(&mut out, l, "");
@@ -283,6 +289,14 @@ pub fn documented_toml(cfg: &Config, header: &str) -> Result<String, String> {
     }
     table(&docs, &mut out, fields, t, "")?;
     Ok(out)
+}
+
+/// A key the docs cannot be written for.
+fn doc_err(msg: String) -> CommonError {
+    CommonError::Config {
+        origin: "config docs".into(),
+        msg,
+    }
 }
 
 #[cfg(test)]

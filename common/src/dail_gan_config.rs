@@ -1,6 +1,7 @@
 //! DAIL-GAN hyper-parameters (`[dail_gan]` and `[gail]` in a run config). The algorithm that
 //! uses them is `dail_learner::dail_gan`; `docs/dail-gan.md` gives the reason for every default.
 
+use crate::error::CommonError;
 use crate::nn::Activation;
 use serde::{Deserialize, Serialize};
 
@@ -126,36 +127,47 @@ impl DailGanConfig {
         }
     }
 
-    /// Checks the values that would make training meaningless or numerically invalid.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "dail_gan.{name} must be positive and finite, got {v}"
-                ))
-            }
+    /// Checks the values that would make training meaningless or numerically invalid, naming
+    /// the keys under `[dail_gan]`.
+    pub fn validate(&self) -> Result<(), CommonError> {
+        self.validate_as("dail_gan")
+    }
+
+    /// [`DailGanConfig::validate`] for the copy of this config under `[section]` (`gail`).
+    pub fn validate_as(&self, section: &str) -> Result<(), CommonError> {
+        let bad = |msg: String| {
+            Err(CommonError::Config {
+                origin: "config".into(),
+                msg: format!("`{section}.{msg}"),
+            })
         };
-        positive("lr", self.lr)?;
-        positive("temperature", self.temperature)?;
+        for (name, v) in [("lr", self.lr), ("temperature", self.temperature)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name}` must be positive and finite, got {v}"));
+            }
+        }
         if !(self.lambda.is_finite() && self.lambda >= 0.0) {
-            return Err(format!("dail_gan.lambda must be >= 0, got {}", self.lambda));
+            return bad(format!("lambda` must be >= 0, got {}", self.lambda));
         }
         if !(0.0..0.5).contains(&self.label_smoothing) {
-            return Err(format!(
-                "dail_gan.label_smoothing must be in [0, 0.5), got {}",
+            return bad(format!(
+                "label_smoothing` must be in [0, 0.5), got {}",
                 self.label_smoothing
             ));
         }
         if !(self.d_entropy_coef.is_finite() && self.d_entropy_coef >= 0.0) {
-            return Err(format!(
-                "dail_gan.d_entropy_coef must be >= 0, got {}",
+            return bad(format!(
+                "d_entropy_coef` must be >= 0, got {}",
                 self.d_entropy_coef
             ));
         }
-        if self.feature_dim == 0 || self.minibatch == 0 {
-            return Err("dail_gan.feature_dim and dail_gan.minibatch must be positive".into());
+        for (name, v) in [
+            ("feature_dim", self.feature_dim),
+            ("minibatch", self.minibatch),
+        ] {
+            if v == 0 {
+                return bad(format!("{name}` must be positive"));
+            }
         }
         let hidden = [
             ("feature_hidden", &self.feature_hidden),
@@ -164,7 +176,7 @@ impl DailGanConfig {
         ];
         for (name, h) in hidden {
             if h.contains(&0) {
-                return Err(format!("dail_gan.{name} has a zero width: {h:?}"));
+                return bad(format!("{name}` has a zero width: {h:?}"));
             }
         }
         Ok(())

@@ -98,12 +98,26 @@ pub enum DemoError {
         msg: String,
     },
     /// A file could not be read or written for another reason than its absence.
-    #[error("{}: {msg}", path.display())]
+    #[error("{}: cannot {what}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What was being done and the OS error.
-        msg: String,
+        /// What was being done.
+        what: &'static str,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An array could not be encoded into the `.npz`.
+    #[error("{}: cannot write array `{key}`", path.display())]
+    WriteArray {
+        /// The `.npz` file.
+        path: PathBuf,
+        /// The array's key.
+        key: &'static str,
+        /// The encoder's error.
+        #[source]
+        source: ndarray_npy::WriteNpzError,
     },
     /// The `.npz` is not a readable archive of `.npy` arrays (truncated or corrupt).
     #[error("{}: corrupt or truncated npz: {msg}", path.display())]
@@ -157,10 +171,11 @@ fn invalid(path: &Path, msg: impl std::fmt::Display) -> DemoError {
     }
 }
 
-fn io_error(path: &Path, what: &str, err: std::io::Error) -> DemoError {
+fn io_error(path: &Path, what: &'static str, source: std::io::Error) -> DemoError {
     DemoError::Io {
         path: path.to_path_buf(),
-        msg: one_line(format!("cannot {what}: {err}")),
+        what,
+        source,
     }
 }
 
@@ -566,9 +581,10 @@ impl Demos {
         let starts = ArrayView1::from(&self.episode_starts[..]);
         let lengths = ArrayView1::from(&self.episode_lengths[..]);
 
-        let werr = |key: &str, e: ndarray_npy::WriteNpzError| DemoError::Io {
+        let werr = |key: &'static str, source| DemoError::WriteArray {
             path: path.to_path_buf(),
-            msg: one_line(format!("cannot write array `{key}`: {e}")),
+            key,
+            source,
         };
         let mut npz = NpzWriter::new(Cursor::new(Vec::new()));
         npz.add_array(KEY_OBSERVATIONS, &obs)

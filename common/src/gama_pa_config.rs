@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::CommonError;
+
 /// Every GAMA-PA hyper-parameter. Network sizes and the discriminator's learning rate are the
 /// original's (φ, ψ, D 2×64, dynamics model 3×64, batch 256, D lr 1e-3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,27 +63,37 @@ impl Default for GamaPaConfig {
 }
 
 impl GamaPaConfig {
-    /// Checks every value.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every value, naming the key under `[gama_pa]`.
+    pub fn validate(&self) -> Result<(), CommonError> {
+        let bad = |msg: String| {
+            Err(CommonError::Config {
+                origin: "config".into(),
+                msg: format!("`gama_pa.{msg}"),
+            })
+        };
         for (name, v) in [
             ("d_lr", self.d_lr),
             ("map_lr", self.map_lr),
             ("dynamics_lr", self.dynamics_lr),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "gama_pa.{name} must be positive and finite, got {v}"
-                ));
+                return bad(format!("{name}` must be positive and finite, got {v}"));
             }
         }
         if !(self.reconstruction_weight.is_finite() && self.reconstruction_weight >= 0.0) {
-            return Err(format!(
-                "gama_pa.reconstruction_weight must be >= 0, got {}",
+            return bad(format!(
+                "reconstruction_weight` must be >= 0, got {}",
                 self.reconstruction_weight
             ));
         }
-        if self.batch == 0 || self.iterations == 0 || self.dynamics_steps == 0 {
-            return Err("gama_pa.batch, iterations and dynamics_steps must be positive".into());
+        for (name, v) in [
+            ("batch", self.batch),
+            ("iterations", self.iterations),
+            ("dynamics_steps", self.dynamics_steps),
+        ] {
+            if v == 0 {
+                return bad(format!("{name}` must be positive"));
+            }
         }
         for (name, h) in [
             ("state_map_hidden", &self.state_map_hidden),
@@ -90,7 +102,7 @@ impl GamaPaConfig {
             ("dynamics_hidden", &self.dynamics_hidden),
         ] {
             if h.contains(&0) {
-                return Err(format!("gama_pa.{name} has a zero width: {h:?}"));
+                return bad(format!("{name}` has a zero width: {h:?}"));
             }
         }
         Ok(())
@@ -112,11 +124,19 @@ mod tests {
             map_lr: 0.0,
             ..c.clone()
         };
-        assert!(bad.validate().unwrap_err().contains("map_lr"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("gama_pa.map_lr"));
         let bad = GamaPaConfig {
             dynamics_hidden: vec![64, 0],
             ..c
         };
-        assert!(bad.validate().unwrap_err().contains("dynamics_hidden"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dynamics_hidden"));
     }
 }

@@ -38,7 +38,7 @@ pub fn config_text(task_name: &str, algo: &str) -> Result<String> {
          Keys left out of a file take these defaults; unknown keys are refused.",
         t.expert_env, t.learner_env
     );
-    documented_toml(&cfg, &header).map_err(anyhow::Error::msg)
+    Ok(documented_toml(&cfg, &header)?)
 }
 
 /// `dail config`.

@@ -66,11 +66,20 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("error: {msg}");
+            eprintln!("error: {}", error_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes (anyhow's chain: context, then each `source`) as one line,
+/// `outer: cause: root cause`, each part kept to one line (TOML errors quote the file over
+/// several).
+fn error_line(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| dail_common::config::one_line(&c.to_string()))
+        .collect::<Vec<_>>()
+        .join(": ")
 }
 
 /// Logging through `tracing`, filtered by `RUST_LOG` (default `info`, `warn` with `--quiet`),
@@ -119,6 +128,29 @@ fn iceoryx2_level(rust_log: Option<&str>) -> iceoryx2::prelude::LogLevel {
 mod tests {
     use super::*;
     use iceoryx2::prelude::LogLevel;
+
+    #[test]
+    fn an_error_prints_with_its_sources_on_one_line() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        let e = anyhow::Error::new(dail_common::CommonError::Io {
+            path: "x.toml".into(),
+            source: io,
+        })
+        .context("loading the config");
+        assert_eq!(error_line(&e), "loading the config: x.toml: gone");
+        let toml = dail_common::config::Config::from_toml_str(
+            "[trpo]\nmax_kll = 1\n",
+            "c.toml",
+            "cartpole",
+        )
+        .unwrap_err();
+        let line = error_line(&anyhow::Error::new(toml));
+        assert!(
+            line.starts_with("c.toml: ") && line.contains("max_kll"),
+            "{line}"
+        );
+        assert!(!line.contains('\n'), "{line}");
+    }
 
     #[test]
     fn iceoryx2_logs_errors_unless_rust_log_names_it() {

@@ -317,6 +317,38 @@ pub struct DailGanState {
     pub obs_stats: RunningMeanStd,
 }
 
+/// Why a [`DailGanState`] does not fit a [`DailGan`] ([`DailGan::load_state`]).
+#[derive(Debug, thiserror::Error)]
+pub enum StateMismatch {
+    /// A network's parameters have another size.
+    #[error("{net}: the saved parameters do not fit")]
+    Params {
+        /// `feature`, `generator` or `discriminator`.
+        net: &'static str,
+        /// The size check's error.
+        #[source]
+        source: dail_common::nn::NnError,
+    },
+    /// An Adam state's moments differ in length from the network's parameters.
+    #[error("{net}: the Adam moments have {} and {} entries, the network {want}", got.0, got.1)]
+    Adam {
+        /// `feature`, `generator` or `discriminator`.
+        net: &'static str,
+        /// Lengths of the first and second moments.
+        got: (usize, usize),
+        /// Parameters of the network.
+        want: usize,
+    },
+    /// The observation statistics have another number of slots.
+    #[error("obs_stats: {got} slots, this input layout has {want}")]
+    ObsStats {
+        /// Slots in the saved statistics.
+        got: usize,
+        /// Slots of F's input layout.
+        want: usize,
+    },
+}
+
 /// Diagnostics of one [`DailGan::train`] call, averaged over its steps. Probabilities are of
 /// "expert" (`D' = 1 − D`), before each step's update.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -605,7 +637,7 @@ impl DailGan {
     }
 
     /// Restores a [`DailGan::state`]; on a size mismatch nothing is modified.
-    pub fn load_state(&mut self, s: DailGanState) -> Result<(), String> {
+    pub fn load_state(&mut self, s: DailGanState) -> Result<(), StateMismatch> {
         let nets = [
             (&self.f, &s.feature, &s.adam_feature, "feature"),
             (&self.g, &s.generator, &s.adam_generator, "generator"),
@@ -617,13 +649,21 @@ impl DailGan {
             ),
         ];
         for (net, p, adam, name) in nets {
-            net.check_params(p).map_err(|e| format!("{name}: {e}"))?;
+            net.check_params(p)
+                .map_err(|source| StateMismatch::Params { net: name, source })?;
             if adam.m.len() != p.len() || adam.v.len() != p.len() {
-                return Err(format!("{name}: Adam state has the wrong length"));
+                return Err(StateMismatch::Adam {
+                    net: name,
+                    got: (adam.m.len(), adam.v.len()),
+                    want: p.len(),
+                });
             }
         }
         if !s.obs_stats.has_dim(self.layout.stats_len) {
-            return Err("obs_stats: wrong length".into());
+            return Err(StateMismatch::ObsStats {
+                got: s.obs_stats.dim(),
+                want: self.layout.stats_len,
+            });
         }
         let ok = "checked above";
         self.f.set_params(&s.feature).expect(ok);

@@ -661,7 +661,7 @@ impl<S: Service> Learner<S> {
         let path = self
             .checkpoint()
             .write(&dir, self.cfg.run.keep_checkpoints)
-            .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
+            .map_err(|e| LearnerError::Checkpoint(dail_common::error::error_chain(&e)))?;
         tracing::debug!(path = %path.display(), "checkpoint written");
         write_metrics_csv(&self.run_dir)?;
         Ok(path)
@@ -672,7 +672,7 @@ impl<S: Service> Learner<S> {
     pub fn resume_from_newest(&mut self) -> Result<u64, LearnerError> {
         let dir = self.run_dir.join(CHECKPOINT_DIR);
         let found = newest_valid(&dir, Some((self.cfg.task.as_str(), self.cfg.algo.as_str())))
-            .map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
+            .map_err(|e| LearnerError::Checkpoint(dail_common::error::error_chain(&e)))?;
         let Some((ckpt, path, skipped)) = found else {
             return Err(LearnerError::Checkpoint(format!(
                 "no checkpoint in {} to resume from",
@@ -680,7 +680,10 @@ impl<S: Service> Learner<S> {
             )));
         };
         for e in skipped {
-            tracing::warn!("skipped a damaged checkpoint: {e}");
+            tracing::warn!(
+                "skipped a damaged checkpoint: {}",
+                dail_common::error::error_chain(&e)
+            );
         }
         self.restore(&ckpt)
             .map_err(|e| LearnerError::Checkpoint(format!("checkpoint {}: {e}", path.display())))?;
@@ -747,7 +750,8 @@ impl<S: Service> Learner<S> {
                 adam.v = t(&format!("gan/{name}_adam_v"))?.to_vec();
                 adam.t = *ts.get(i).ok_or("algo_state.adam_t too short")?;
             }
-            gan.load_state(st)?;
+            gan.load_state(st)
+                .map_err(|e| dail_common::error::error_chain(&e))?;
         }
         let cm = &m["counters"];
         self.counters = Counters {
