@@ -51,25 +51,22 @@ pub fn sync_dir(dir: &Path) -> io::Result<()> {
 mod tests {
     use super::*;
 
-    fn scratch(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("dail-atomic-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
+    fn names(dir: &Path) -> Vec<String> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect()
     }
 
     #[test]
     fn replaces_the_file_whole_and_leaves_no_temporary_file() {
-        let dir = scratch("replace");
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let path = dir.join("metrics.csv");
         write_atomic(&path, b"old\n").unwrap();
         write_atomic(&path, b"new contents\n").unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), b"new contents\n");
-        let names: Vec<String> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        assert_eq!(names, ["metrics.csv"]);
+        assert_eq!(names(dir), ["metrics.csv"]);
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt;
@@ -79,24 +76,19 @@ mod tests {
             let want = std::fs::metadata(&plain).unwrap().permissions().mode();
             assert_eq!(mode & 0o777, want & 0o777);
         }
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_failed_rename_keeps_the_target_and_removes_the_temporary_file() {
-        let dir = scratch("fail");
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         // A directory cannot be replaced by a file: the rename fails.
         let target = dir.join("taken");
         std::fs::create_dir(&target).unwrap();
         std::fs::write(target.join("inside"), b"kept").unwrap();
         assert!(write_atomic(&target, b"x").is_err());
         assert_eq!(std::fs::read(target.join("inside")).unwrap(), b"kept");
-        let names: Vec<String> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        assert_eq!(names, ["taken"]);
+        assert_eq!(names(dir), ["taken"]);
         assert!(write_atomic(&dir.join("missing").join("f"), b"x").is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -709,28 +709,18 @@ pub fn newest_valid(
 mod tests {
     use super::*;
     use serde_json::json;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
-    /// A fresh directory under the system temp dir, removed on drop.
-    struct TestDir(PathBuf);
+    /// A fresh directory under the system temp dir (its path, and `tempfile`'s guard that
+    /// removes it on drop).
+    struct TestDir(PathBuf, #[allow(dead_code)] tempfile::TempDir);
 
     impl TestDir {
         fn new(tag: &str) -> Self {
-            static N: AtomicUsize = AtomicUsize::new(0);
-            let dir = std::env::temp_dir().join(format!(
-                "dail-ckpt-{tag}-{}-{}",
-                std::process::id(),
-                N.fetch_add(1, Ordering::Relaxed)
-            ));
-            let _ = fs::remove_dir_all(&dir);
-            fs::create_dir_all(&dir).unwrap();
-            Self(dir)
-        }
-    }
-
-    impl Drop for TestDir {
-        fn drop(&mut self) {
-            let _ = fs::remove_dir_all(&self.0);
+            let t = tempfile::Builder::new()
+                .prefix(&format!("dail-ckpt-{tag}-"))
+                .tempdir()
+                .unwrap();
+            Self(t.path().to_path_buf(), t)
         }
     }
 

@@ -818,35 +818,25 @@ fn first_non_finite(path: &Path, name: &str, data: &[f32], dim: usize) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     /// A change that breaks a valid demonstration set.
     type Spoil = fn(&mut Demos);
 
-    /// A unique temporary directory, removed on drop.
-    struct TempDir(PathBuf);
+    /// A unique temporary directory (its path, and `tempfile`'s guard that removes it on
+    /// drop).
+    struct TempDir(PathBuf, #[allow(dead_code)] tempfile::TempDir);
 
     impl TempDir {
         fn new(name: &str) -> Self {
-            static N: AtomicUsize = AtomicUsize::new(0);
-            let dir = std::env::temp_dir().join(format!(
-                "dail-demos-{name}-{}-{}",
-                std::process::id(),
-                N.fetch_add(1, Ordering::Relaxed)
-            ));
-            let _ = std::fs::remove_dir_all(&dir);
-            std::fs::create_dir_all(&dir).unwrap();
-            Self(dir)
+            let t = tempfile::Builder::new()
+                .prefix(&format!("dail-demos-{name}-"))
+                .tempdir()
+                .unwrap();
+            Self(t.path().to_path_buf(), t)
         }
 
         fn file(&self, name: &str) -> PathBuf {
             self.0.join(name)
-        }
-    }
-
-    impl Drop for TempDir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
         }
     }
 
