@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::logits::{argmax, softmax_in_place};
 use crate::nn::{Activation, Mlp, NnError};
 use crate::normalizer::ObsNormalizer;
 use crate::policy::ActionHead;
@@ -242,29 +243,6 @@ impl AdaptedPolicy {
 pub fn mid_half(low: &[f32], high: &[f32], j: usize) -> Option<(f32, f32)> {
     let (l, h) = (*low.get(j)?, *high.get(j)?);
     (l.is_finite() && h.is_finite() && h > l).then(|| ((l + h) / 2.0, (h - l) / 2.0))
-}
-
-fn softmax_in_place(v: &mut [f32]) {
-    let max = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0f32;
-    for x in v.iter_mut() {
-        *x = (*x - max).exp();
-        sum += *x;
-    }
-    v.iter_mut().for_each(|x| *x /= sum);
-}
-
-fn argmax(v: &[f32]) -> usize {
-    v.iter()
-        .enumerate()
-        .fold((0, f32::NEG_INFINITY), |(bi, bv), (i, &x)| {
-            if x > bv {
-                (i, x)
-            } else {
-                (bi, bv)
-            }
-        })
-        .0
 }
 
 #[cfg(test)]

@@ -10,9 +10,10 @@
 //! # Files
 //!
 //! One checkpoint is one file `ckpt-<update:08>.safetensors` (e.g. `ckpt-00001200.safetensors`)
-//! in `<run dir>/checkpoints/`. [`Checkpoint::write`] writes it atomically: the bytes go to
-//! `ckpt-<update:08>.safetensors.<pid>.tmp` in the same directory, the file is fsynced, renamed
-//! over the final name, and the directory is fsynced. A crash therefore leaves either the old set
+//! in `<run dir>/checkpoints/`. [`Checkpoint::write`] writes it atomically
+//! ([`crate::atomic_write`]): the bytes go to `ckpt-<update:08>.safetensors.<random>.tmp` in the
+//! same directory, the file is fsynced, renamed over the final name, and the directory is
+//! fsynced. A crash therefore leaves either the old set
 //! of checkpoints or the new one, plus at most a `*.tmp` file that [`list`] ignores and the next
 //! write deletes. After the rename all but the newest `keep` checkpoints are deleted.
 //!
@@ -82,11 +83,13 @@
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
-use std::io::{ErrorKind, Write};
+use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::TensorInfo;
 use safetensors::{Dtype, SafeTensors, View};
+
+use crate::atomic_write::write_atomic;
 
 /// The format version this build writes and the newest it reads.
 ///
@@ -113,12 +116,15 @@ const MAX_HEADER_LEN: u64 = 100_000_000;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// The file or directory could not be read, written, renamed, synced or deleted.
-    #[error("checkpoint {}: I/O error: {msg}", path.display())]
+    #[error("checkpoint {}: cannot {what}", path.display())]
     Io {
         /// The file or directory.
         path: PathBuf,
+        /// What was being done (`read`, `write`, `delete`, …).
+        what: &'static str,
         /// The OS error.
-        msg: String,
+        #[source]
+        source: std::io::Error,
     },
     /// The file is shorter than its header says: the write was cut off or the file was cut.
     #[error("checkpoint {}: truncated ({msg})", path.display())]
@@ -174,7 +180,7 @@ pub enum CheckpointError {
         msg: String,
     },
     /// [`newest_valid`] found checkpoint files but none of them verifies.
-    #[error("checkpoint directory {}: none of {count} checkpoints verifies; newest: {newest}",
+    #[error("checkpoint directory {}: none of {count} checkpoints verifies; the newest",
         path.display())]
     NoneValid {
         /// The directory.
@@ -182,7 +188,8 @@ pub enum CheckpointError {
         /// How many checkpoint files it holds.
         count: usize,
         /// The error of the newest one.
-        newest: String,
+        #[source]
+        newest: Box<CheckpointError>,
     },
 }
 
@@ -191,10 +198,11 @@ fn one_line(msg: impl std::fmt::Display) -> String {
     msg.to_string().replace(['\n', '\r'], " ")
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
+fn io_err(path: &Path, what: &'static str, source: std::io::Error) -> CheckpointError {
     CheckpointError::Io {
         path: path.to_path_buf(),
-        msg: one_line(e),
+        what,
+        source,
     }
 }
 
@@ -395,28 +403,13 @@ impl Checkpoint {
     pub fn write(&self, dir: &Path, keep: usize) -> Result<PathBuf, CheckpointError> {
         let path = dir.join(file_name(self.update));
         let bytes = self.encode(&path, CHECKPOINT_FORMAT_VERSION)?;
-        fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        let tmp_name = format!("{}.{}.tmp", file_name(self.update), std::process::id());
-        let tmp = dir.join(&tmp_name);
-        let written = (|| {
-            let mut f = fs::File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()
-        })();
-        if let Err(e) = written {
-            let _ = fs::remove_file(&tmp);
-            return Err(io_err(&tmp, e));
-        }
-        if let Err(e) = fs::rename(&tmp, &path) {
-            let _ = fs::remove_file(&tmp);
-            return Err(io_err(&path, format!("rename from {tmp_name}: {e}")));
-        }
-        sync_dir(dir)?;
+        fs::create_dir_all(dir).map_err(|e| io_err(dir, "create the directory", e))?;
+        write_atomic(&path, &bytes).map_err(|e| io_err(&path, "write", e))?;
 
         let mut removed = false;
-        let entries = fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
+        let entries = fs::read_dir(dir).map_err(|e| io_err(dir, "list", e))?;
         for entry in entries {
-            let entry = entry.map_err(|e| io_err(dir, e))?;
+            let entry = entry.map_err(|e| io_err(dir, "list", e))?;
             let name = entry.file_name();
             if name.to_str().is_some_and(is_tmp_name) {
                 remove(&entry.path())?;
@@ -443,7 +436,7 @@ impl Checkpoint {
             ErrorKind::NotFound => CheckpointError::Missing {
                 path: path.to_path_buf(),
             },
-            _ => io_err(path, e),
+            _ => io_err(path, "read", e),
         })?;
         Self::decode(&bytes, path, expect)
     }
@@ -645,19 +638,13 @@ fn declared_data_len(header: &[u8]) -> Option<u64> {
 
 /// Makes a rename or deletion in `dir` durable.
 fn sync_dir(dir: &Path) -> Result<(), CheckpointError> {
-    #[cfg(unix)]
-    fs::File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(|e| io_err(dir, format!("fsync of directory: {e}")))?;
-    #[cfg(not(unix))]
-    let _ = dir;
-    Ok(())
+    crate::atomic_write::sync_dir(dir).map_err(|e| io_err(dir, "fsync the directory", e))
 }
 
 /// Deletes a file; one already gone is fine.
 fn remove(path: &Path) -> Result<(), CheckpointError> {
     match fs::remove_file(path) {
-        Err(e) if e.kind() != ErrorKind::NotFound => Err(io_err(path, format!("delete: {e}"))),
+        Err(e) if e.kind() != ErrorKind::NotFound => Err(io_err(path, "delete", e)),
         _ => Ok(()),
     }
 }
@@ -670,11 +657,11 @@ pub fn list(dir: &Path) -> Result<Vec<PathBuf>, CheckpointError> {
     let entries = match fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(io_err(dir, e)),
+        Err(e) => return Err(io_err(dir, "list", e)),
     };
     let mut found = Vec::new();
     for entry in entries {
-        let entry = entry.map_err(|e| io_err(dir, e))?;
+        let entry = entry.map_err(|e| io_err(dir, "list", e))?;
         let Some(update) = entry.file_name().to_str().and_then(parse_file_name) else {
             continue;
         };
@@ -716,12 +703,12 @@ pub fn newest_valid(
             Err(e) => return Err(e),
         }
     }
-    match skipped.first() {
+    match skipped.into_iter().next() {
         None => Ok(None),
         Some(newest) => Err(CheckpointError::NoneValid {
             path: dir.to_path_buf(),
             count,
-            newest: newest.to_string(),
+            newest: Box::new(newest),
         }),
     }
 }
@@ -730,28 +717,18 @@ pub fn newest_valid(
 mod tests {
     use super::*;
     use serde_json::json;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
-    /// A fresh directory under the system temp dir, removed on drop.
-    struct TestDir(PathBuf);
+    /// A fresh directory under the system temp dir (its path, and `tempfile`'s guard that
+    /// removes it on drop).
+    struct TestDir(PathBuf, #[allow(dead_code)] tempfile::TempDir);
 
     impl TestDir {
         fn new(tag: &str) -> Self {
-            static N: AtomicUsize = AtomicUsize::new(0);
-            let dir = std::env::temp_dir().join(format!(
-                "dail-ckpt-{tag}-{}-{}",
-                std::process::id(),
-                N.fetch_add(1, Ordering::Relaxed)
-            ));
-            let _ = fs::remove_dir_all(&dir);
-            fs::create_dir_all(&dir).unwrap();
-            Self(dir)
-        }
-    }
-
-    impl Drop for TestDir {
-        fn drop(&mut self) {
-            let _ = fs::remove_dir_all(&self.0);
+            let t = tempfile::Builder::new()
+                .prefix(&format!("dail-ckpt-{tag}-"))
+                .tempdir()
+                .unwrap();
+            Self(t.path().to_path_buf(), t)
         }
     }
 

@@ -57,12 +57,14 @@
 //! the dtypes above (`float32` / `int64`) and a metadata file beside them.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Dimension, OwnedRepr};
 use ndarray_npy::{NpzReader, NpzWriter, ReadNpyError, ReadNpzError, ReadableElement};
 use serde::{Deserialize, Serialize};
+
+use crate::atomic_write::write_atomic;
 
 /// Version of the demonstration format (arrays and metadata keys). Bump on any change.
 pub const FORMAT_VERSION: u32 = 1;
@@ -96,12 +98,26 @@ pub enum DemoError {
         msg: String,
     },
     /// A file could not be read or written for another reason than its absence.
-    #[error("{}: {msg}", path.display())]
+    #[error("{}: cannot {what}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What was being done and the OS error.
-        msg: String,
+        /// What was being done.
+        what: &'static str,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An array could not be encoded into the `.npz`.
+    #[error("{}: cannot write array `{key}`", path.display())]
+    WriteArray {
+        /// The `.npz` file.
+        path: PathBuf,
+        /// The array's key.
+        key: &'static str,
+        /// The encoder's error.
+        #[source]
+        source: ndarray_npy::WriteNpzError,
     },
     /// The `.npz` is not a readable archive of `.npy` arrays (truncated or corrupt).
     #[error("{}: corrupt or truncated npz: {msg}", path.display())]
@@ -155,10 +171,11 @@ fn invalid(path: &Path, msg: impl std::fmt::Display) -> DemoError {
     }
 }
 
-fn io_error(path: &Path, what: &str, err: std::io::Error) -> DemoError {
+fn io_error(path: &Path, what: &'static str, source: std::io::Error) -> DemoError {
     DemoError::Io {
         path: path.to_path_buf(),
-        msg: one_line(format!("cannot {what}: {err}")),
+        what,
+        source,
     }
 }
 
@@ -564,38 +581,33 @@ impl Demos {
         let starts = ArrayView1::from(&self.episode_starts[..]);
         let lengths = ArrayView1::from(&self.episode_lengths[..]);
 
-        write_atomically(path, |file| {
-            let mut npz = NpzWriter::new(file);
-            let werr = |key: &str, e: ndarray_npy::WriteNpzError| DemoError::Io {
-                path: path.to_path_buf(),
-                msg: one_line(format!("cannot write array `{key}`: {e}")),
-            };
-            npz.add_array(KEY_OBSERVATIONS, &obs)
-                .map_err(|e| werr(KEY_OBSERVATIONS, e))?;
-            npz.add_array(KEY_ACTIONS, &act)
-                .map_err(|e| werr(KEY_ACTIONS, e))?;
-            npz.add_array(KEY_REWARDS, &rew)
-                .map_err(|e| werr(KEY_REWARDS, e))?;
-            npz.add_array(KEY_EPISODE_STARTS, &starts)
-                .map_err(|e| werr(KEY_EPISODE_STARTS, e))?;
-            npz.add_array(KEY_EPISODE_LENGTHS, &lengths)
-                .map_err(|e| werr(KEY_EPISODE_LENGTHS, e))?;
-            let file = npz.finish().map_err(|e| werr("(finish)", e))?;
-            file.flush()
-                .map_err(|e| io_error(path, "write the demonstration file", e))
-        })?;
+        let werr = |key: &'static str, source| DemoError::WriteArray {
+            path: path.to_path_buf(),
+            key,
+            source,
+        };
+        let mut npz = NpzWriter::new(Cursor::new(Vec::new()));
+        npz.add_array(KEY_OBSERVATIONS, &obs)
+            .map_err(|e| werr(KEY_OBSERVATIONS, e))?;
+        npz.add_array(KEY_ACTIONS, &act)
+            .map_err(|e| werr(KEY_ACTIONS, e))?;
+        npz.add_array(KEY_REWARDS, &rew)
+            .map_err(|e| werr(KEY_REWARDS, e))?;
+        npz.add_array(KEY_EPISODE_STARTS, &starts)
+            .map_err(|e| werr(KEY_EPISODE_STARTS, e))?;
+        npz.add_array(KEY_EPISODE_LENGTHS, &lengths)
+            .map_err(|e| werr(KEY_EPISODE_LENGTHS, e))?;
+        let bytes = npz.finish().map_err(|e| werr("(finish)", e))?.into_inner();
+        write_atomic(path, &bytes)
+            .map_err(|e| io_error(path, "write the demonstration file", e))?;
 
         let mpath = meta_path(path);
         let json = serde_json::to_string_pretty(&self.meta).map_err(|e| DemoError::Metadata {
             path: mpath.clone(),
             msg: one_line(e),
         })?;
-        write_atomically(&mpath, |file| {
-            file.write_all(json.as_bytes())
-                .and_then(|()| file.write_all(b"\n"))
-                .and_then(|()| file.flush())
-                .map_err(|e| io_error(&mpath, "write the metadata file", e))
-        })
+        write_atomic(&mpath, format!("{json}\n").as_bytes())
+            .map_err(|e| io_error(&mpath, "write the metadata file", e))
     }
 
     /// Reads `path` and its metadata [`meta_path`]`(path)`, checks the metadata against `expect`
@@ -803,63 +815,28 @@ fn first_non_finite(path: &Path, name: &str, data: &[f32], dim: usize) -> Result
     }
 }
 
-/// Writes `path` through `write` into a temporary file beside it, then renames it into place;
-/// on failure the temporary file is removed and `path` is untouched.
-fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> Result<(), DemoError>,
-) -> Result<(), DemoError> {
-    let mut tmp_name = path.as_os_str().to_owned();
-    tmp_name.push(format!(".tmp-{}", std::process::id()));
-    let tmp = PathBuf::from(tmp_name);
-    let result = (|| {
-        let file = File::create(&tmp).map_err(|e| io_error(&tmp, "create", e))?;
-        let mut out = BufWriter::new(file);
-        write(&mut out)?;
-        let file = out
-            .into_inner()
-            .map_err(|e| io_error(&tmp, "write", e.into_error()))?;
-        file.sync_all().map_err(|e| io_error(&tmp, "sync", e))?;
-        std::fs::rename(&tmp, path).map_err(|e| io_error(path, "rename the written file", e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     /// A change that breaks a valid demonstration set.
     type Spoil = fn(&mut Demos);
 
-    /// A unique temporary directory, removed on drop.
-    struct TempDir(PathBuf);
+    /// A unique temporary directory (its path, and `tempfile`'s guard that removes it on
+    /// drop).
+    struct TempDir(PathBuf, #[allow(dead_code)] tempfile::TempDir);
 
     impl TempDir {
         fn new(name: &str) -> Self {
-            static N: AtomicUsize = AtomicUsize::new(0);
-            let dir = std::env::temp_dir().join(format!(
-                "dail-demos-{name}-{}-{}",
-                std::process::id(),
-                N.fetch_add(1, Ordering::Relaxed)
-            ));
-            let _ = std::fs::remove_dir_all(&dir);
-            std::fs::create_dir_all(&dir).unwrap();
-            Self(dir)
+            let t = tempfile::Builder::new()
+                .prefix(&format!("dail-demos-{name}-"))
+                .tempdir()
+                .unwrap();
+            Self(t.path().to_path_buf(), t)
         }
 
         fn file(&self, name: &str) -> PathBuf {
             self.0.join(name)
-        }
-    }
-
-    impl Drop for TempDir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
         }
     }
 

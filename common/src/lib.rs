@@ -1,11 +1,13 @@
 //! Shared pieces of DAIL-GAN: configuration, wire messages, transport and networks.
 //!
 //! - [`adapted_policy`]: GAMA-PA's deployable `ψ ∘ π_y ∘ φ` and its flat wire form;
+//! - [`atomic_write`]: every file reaches its name atomically (temporary file, fsync, rename);
 //! - [`checkpoint`]: learner checkpoints (safetensors + JSON metadata, one checksum, atomic);
 //! - [`config`]: the run configuration (TOML, every key documented, unknown keys refused);
 //! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
+//! - [`logits`]: sigmoid, softplus, softmax (and its backward), log-sum-exp, argmax;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`gama_pa_config`]: the GAMA-PA baseline's hyper-parameters;
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
@@ -16,8 +18,10 @@
 //! - [`env_spec`]: the environment registry (ids, shapes, action spaces, time limits);
 //! - [`seeding`]: the run's random streams, functions of (seed, owner, purpose, index);
 //! - [`torch_names`]: checkpoint networks named as `torch.nn.Sequential` names them, and the
-//!   metadata that rebuilds the policy without this code base.
+//!   metadata that rebuilds the policy without this code base;
+//! - [`logits`]: sigmoid, softplus, softmax, log-sum-exp and argmax, in one place.
 pub mod adapted_policy;
+pub mod atomic_write;
 pub mod checkpoint;
 pub mod config;
 pub mod config_doc;
@@ -28,6 +32,7 @@ pub mod env_spec;
 pub mod error;
 pub mod eval_result;
 pub mod gama_pa_config;
+pub mod logits;
 pub mod nn;
 pub mod normalizer;
 pub mod policy;

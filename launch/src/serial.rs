@@ -37,9 +37,8 @@ fn actors_file(dir: &Path, update: u64) -> PathBuf {
 fn save_actors(dir: &Path, update: u64, actors: &[ActorWorker<InProcess>]) -> Result<()> {
     let snaps: Vec<ActorSnapshot> = actors.iter().map(ActorWorker::snapshot).collect();
     let path = actors_file(dir, update);
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_vec(&snaps)?).with_context(|| tmp.display().to_string())?;
-    std::fs::rename(&tmp, &path).with_context(|| path.display().to_string())?;
+    dail_common::atomic_write::write_atomic(&path, &serde_json::to_vec(&snaps)?)
+        .with_context(|| path.display().to_string())?;
     let kept: Vec<PathBuf> = checkpoint::list(&dir.join(CHECKPOINT_DIR))?;
     for e in std::fs::read_dir(dir.join(CHECKPOINT_DIR))?.flatten() {
         let name = e.file_name().to_string_lossy().to_string();

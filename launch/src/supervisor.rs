@@ -517,9 +517,9 @@ pub fn scale(a: ScaleArgs) -> Result<()> {
             a.run.display()
         );
     }
-    let tmp = a.run.join(format!("{SCALE_FILE}.tmp"));
-    std::fs::write(&tmp, format!("{}\n", a.actors)).with_context(|| tmp.display().to_string())?;
-    std::fs::rename(&tmp, a.run.join(SCALE_FILE)).with_context(|| a.run.display().to_string())?;
+    let path = a.run.join(SCALE_FILE);
+    dail_common::atomic_write::write_atomic(&path, format!("{}\n", a.actors).as_bytes())
+        .with_context(|| path.display().to_string())?;
     eprintln!(
         "dail: asked {} to run {} actor(s)",
         a.run.display(),

@@ -107,16 +107,17 @@
 //! one `f32`. All three networks are [`Mlp`]s; the chained derivatives use [`Mlp::vjp`] only.
 //! Observations are raw (DAIL-GAN normalises them itself).
 
+use dail_common::logits::{argmax, sigmoid, softmax_backward, softmax_in_place, softplus};
 use dail_common::nn::{Adam, Mlp};
+use dail_common::normalizer::RunningMeanStd;
 use rand::Rng;
+use rand_distr::{Distribution, Gumbel};
 use serde::{Deserialize, Serialize};
 
 /// Normalised observations are clipped to ±this (as SB3's `VecNormalize`).
 const OBS_CLIP: f32 = 10.0;
 /// `‖d‖` in `L_F` is `sqrt(‖d‖² + NORM_EPS)`, so its gradient exists at `d = 0`.
 const NORM_EPS: f64 = 1e-8;
-/// Variance floor of the observation normaliser.
-const VAR_EPS: f64 = 1e-8;
 /// Output-layer gain of the orthogonal init of F, G and D.
 const OUT_GAIN: f32 = 1.0;
 
@@ -229,7 +230,7 @@ struct Slots {
     obs: usize,
     /// First action slot.
     act: usize,
-    /// First entry of this domain's observations in [`ObsStats`].
+    /// First entry of this domain's observations in the observation statistics.
     stats: usize,
 }
 
@@ -241,7 +242,7 @@ struct Layout {
     flag: Option<usize>,
     expert: Slots,
     learner: Slots,
-    /// Entries of [`ObsStats`].
+    /// Entries of the observation statistics (one per observation slot).
     stats_len: usize,
 }
 
@@ -296,61 +297,6 @@ impl Layout {
     }
 }
 
-/// Running mean and (population) variance per observation slot, each with its own count
-/// (Chan et al.'s parallel update), so shared slots pool the rows of both domains.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ObsStats {
-    /// Mean per slot.
-    pub mean: Vec<f64>,
-    /// Variance per slot.
-    pub var: Vec<f64>,
-    /// Rows folded into each slot.
-    pub count: Vec<f64>,
-}
-
-impl ObsStats {
-    fn new(n: usize) -> Self {
-        Self {
-            mean: vec![0.0; n],
-            var: vec![1.0; n],
-            count: vec![0.0; n],
-        }
-    }
-
-    /// Folds in `rows` observations of `dim` values into slots `off..off + dim`.
-    fn update(&mut self, off: usize, obs: &[f32], dim: usize, rows: usize) {
-        if rows == 0 {
-            return;
-        }
-        let n = rows as f64;
-        for i in 0..dim {
-            let col = obs
-                .iter()
-                .skip(i)
-                .step_by(dim)
-                .take(rows)
-                .map(|&x| f64::from(x));
-            let bmean = col.clone().sum::<f64>() / n;
-            let bvar = col.map(|x| (x - bmean) * (x - bmean)).sum::<f64>() / n;
-            let k = off + i;
-            let c = self.count[k];
-            let tot = c + n;
-            let delta = bmean - self.mean[k];
-            let m2 = if c > 0.0 { self.var[k] * c } else { 0.0 }
-                + bvar * n
-                + delta * delta * c * n / tot;
-            self.mean[k] += delta * n / tot;
-            self.var[k] = m2 / tot;
-            self.count[k] = tot;
-        }
-    }
-
-    fn normalise(&self, k: usize, x: f32) -> f32 {
-        let z = (f64::from(x) - self.mean[k]) / (self.var[k] + VAR_EPS).sqrt();
-        (z as f32).clamp(-OBS_CLIP, OBS_CLIP)
-    }
-}
-
 /// Everything [`DailGan`] learns, for checkpoints (serde).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DailGanState {
@@ -366,8 +312,41 @@ pub struct DailGanState {
     pub adam_generator: Adam,
     /// Adam state of D.
     pub adam_discriminator: Adam,
-    /// Observation normaliser.
-    pub obs_stats: ObsStats,
+    /// Observation statistics per input slot (serialised `{mean, var, count}`, one count per
+    /// slot).
+    pub obs_stats: RunningMeanStd,
+}
+
+/// Why a [`DailGanState`] does not fit a [`DailGan`] ([`DailGan::load_state`]).
+#[derive(Debug, thiserror::Error)]
+pub enum StateMismatch {
+    /// A network's parameters have another size.
+    #[error("{net}: the saved parameters do not fit")]
+    Params {
+        /// `feature`, `generator` or `discriminator`.
+        net: &'static str,
+        /// The size check's error.
+        #[source]
+        source: dail_common::nn::NnError,
+    },
+    /// An Adam state's moments differ in length from the network's parameters.
+    #[error("{net}: the Adam moments have {} and {} entries, the network {want}", got.0, got.1)]
+    Adam {
+        /// `feature`, `generator` or `discriminator`.
+        net: &'static str,
+        /// Lengths of the first and second moments.
+        got: (usize, usize),
+        /// Parameters of the network.
+        want: usize,
+    },
+    /// The observation statistics have another number of slots.
+    #[error("obs_stats: {got} slots, this input layout has {want}")]
+    ObsStats {
+        /// Slots in the saved statistics.
+        got: usize,
+        /// Slots of F's input layout.
+        want: usize,
+    },
 }
 
 /// Diagnostics of one [`DailGan::train`] call, averaged over its steps. Probabilities are of
@@ -463,7 +442,7 @@ pub struct DailGan {
     adam_f: Adam,
     adam_g: Adam,
     adam_d: Adam,
-    obs_stats: ObsStats,
+    obs_stats: RunningMeanStd,
 }
 
 impl DailGan {
@@ -515,7 +494,7 @@ impl DailGan {
             adam_f: Adam::new(f.num_params(), cfg.lr),
             adam_g: Adam::new(g.num_params(), cfg.lr),
             adam_d: Adam::new(d.num_params(), cfg.lr),
-            obs_stats: ObsStats::new(layout.stats_len),
+            obs_stats: RunningMeanStd::with_count(layout.stats_len, 0.0),
             cfg,
             expert,
             learner,
@@ -559,7 +538,7 @@ impl DailGan {
             for (tr, side) in [(expert, Side::Expert), (learner, Side::Learner)] {
                 let dim = self.dims(side).obs_dim;
                 let off = self.layout.slots(side).stats;
-                self.obs_stats.update(off, tr.obs, dim, tr.len);
+                self.obs_stats.update_dims(off, dim, tr.obs, dim, tr.len);
             }
         }
         let prep = self.prepare(expert, learner);
@@ -658,7 +637,7 @@ impl DailGan {
     }
 
     /// Restores a [`DailGan::state`]; on a size mismatch nothing is modified.
-    pub fn load_state(&mut self, s: DailGanState) -> Result<(), String> {
+    pub fn load_state(&mut self, s: DailGanState) -> Result<(), StateMismatch> {
         let nets = [
             (&self.f, &s.feature, &s.adam_feature, "feature"),
             (&self.g, &s.generator, &s.adam_generator, "generator"),
@@ -670,16 +649,21 @@ impl DailGan {
             ),
         ];
         for (net, p, adam, name) in nets {
-            net.check_params(p).map_err(|e| format!("{name}: {e}"))?;
+            net.check_params(p)
+                .map_err(|source| StateMismatch::Params { net: name, source })?;
             if adam.m.len() != p.len() || adam.v.len() != p.len() {
-                return Err(format!("{name}: Adam state has the wrong length"));
+                return Err(StateMismatch::Adam {
+                    net: name,
+                    got: (adam.m.len(), adam.v.len()),
+                    want: p.len(),
+                });
             }
         }
-        if s.obs_stats.mean.len() != self.layout.stats_len
-            || s.obs_stats.var.len() != self.layout.stats_len
-            || s.obs_stats.count.len() != self.layout.stats_len
-        {
-            return Err("obs_stats: wrong length".into());
+        if !s.obs_stats.has_dim(self.layout.stats_len) {
+            return Err(StateMismatch::ObsStats {
+                got: s.obs_stats.dim(),
+                want: self.layout.stats_len,
+            });
         }
         let ok = "checked above";
         self.f.set_params(&s.feature).expect(ok);
@@ -734,7 +718,7 @@ impl DailGan {
             let s = &tr.obs[r * od..(r + 1) * od];
             for (i, (dst, &v)) in row[slots.obs..slots.obs + od].iter_mut().zip(s).enumerate() {
                 *dst = if self.cfg.normalize_obs {
-                    self.obs_stats.normalise(slots.stats + i, v)
+                    self.obs_stats.normalize(slots.stats + i, v, OBS_CLIP)
                 } else {
                     v
                 };
@@ -752,11 +736,11 @@ impl DailGan {
     fn gumbel_noise(&self, rows: usize, rng: &mut impl Rng) -> Vec<f32> {
         match (&self.learner.action, self.cfg.discrete_actions) {
             (ActionKind::Discrete(_), DiscreteActionMode::Softmax) => Vec::new(),
-            (ActionKind::Discrete(n), _) => (0..rows * n)
-                .map(|_| {
-                    let u: f64 = rng.gen_range(1e-12..1.0);
-                    (-(-u.ln()).ln()) as f32
-                })
+            (ActionKind::Discrete(n), _) => Gumbel::new(0.0f64, 1.0)
+                .expect("unit scale is valid")
+                .sample_iter(&mut *rng)
+                .take(rows * n)
+                .map(|g| g as f32)
                 .collect(),
             (ActionKind::Continuous { .. }, _) => Vec::new(),
         }
@@ -821,19 +805,7 @@ impl DailGan {
                 })
                 .collect(),
             ActionKind::Discrete(n) => {
-                let inv_tau = 1.0 / self.cfg.temperature;
-                let mut out = vec![0.0f32; d_repr.len()];
-                for ((o, d), y) in out
-                    .chunks_exact_mut(*n)
-                    .zip(d_repr.chunks_exact(*n))
-                    .zip(gen.soft.chunks_exact(*n))
-                {
-                    let s: f32 = d.iter().zip(y).map(|(a, b)| a * b).sum();
-                    for ((oj, &dj), &yj) in o.iter_mut().zip(d).zip(y) {
-                        *oj = inv_tau * yj * (dj - s);
-                    }
-                }
-                out
+                softmax_backward(&gen.soft, d_repr, *n, 1.0 / self.cfg.temperature)
             }
         }
     }
@@ -1240,44 +1212,6 @@ fn summarise(steps: &[StepStats], d_steps: usize, fg_steps: usize) -> DailGanSta
     }
 }
 
-/// `ln(1 + eˣ)`, stable for all `x`.
-pub(crate) fn softplus(x: f64) -> f64 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
-}
-
-/// `1 / (1 + e⁻ˣ)`, stable for all `x`.
-pub(crate) fn sigmoid(x: f64) -> f64 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
-}
-
-pub(crate) fn softmax_in_place(v: &mut [f32]) {
-    let max = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut sum = 0.0f32;
-    for x in v.iter_mut() {
-        *x = (*x - max).exp();
-        sum += *x;
-    }
-    v.iter_mut().for_each(|x| *x /= sum);
-}
-
-pub(crate) fn argmax(v: &[f32]) -> usize {
-    v.iter()
-        .enumerate()
-        .fold((0, f32::NEG_INFINITY), |(bi, bv), (i, &x)| {
-            if x > bv {
-                (i, x)
-            } else {
-                (bi, bv)
-            }
-        })
-        .0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1499,12 +1433,12 @@ mod tests {
 
     #[test]
     fn observation_statistics_pool_batches_per_slot() {
-        let mut s = ObsStats::new(3);
+        let mut s = RunningMeanStd::with_count(3, 0.0);
         let a = [1.0f32, 10.0, 2.0, 20.0, 3.0, 30.0];
         let b = [4.0f32, 40.0];
-        s.update(1, &a, 2, 3);
-        s.update(1, &b, 2, 1);
-        s.update(0, &[7.0], 1, 1);
+        s.update_dims(1, 2, &a, 2, 3);
+        s.update_dims(1, 2, &b, 2, 1);
+        s.update_dims(0, 1, &[7.0], 1, 1);
         let all0 = [1.0, 2.0, 3.0, 4.0];
         let m: f64 = all0.iter().sum::<f64>() / 4.0;
         let v: f64 = all0.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / 4.0;
@@ -1512,8 +1446,8 @@ mod tests {
         assert!((s.mean[2] - 25.0).abs() < 1e-12 && (s.var[2] - 125.0).abs() < 1e-9);
         assert_eq!((s.mean[0], s.var[0], s.count[0]), (7.0, 0.0, 1.0));
         assert_eq!(s.count[1], 4.0);
-        assert!((s.normalise(1, 2.5) - 0.0).abs() < 1e-6);
-        assert_eq!(s.normalise(0, 8.0), OBS_CLIP);
+        assert!((s.normalize(1, 2.5, OBS_CLIP) - 0.0).abs() < 1e-6);
+        assert_eq!(s.normalize(0, 8.0, OBS_CLIP), OBS_CLIP);
     }
 
     #[test]

@@ -5,6 +5,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use dail_common::atomic_write::write_atomic;
 use dail_common::normalizer::ObsNormalizer;
 use dail_common::policy::Policy;
 use serde::{Deserialize, Serialize};
@@ -87,33 +88,23 @@ pub fn write_metrics_csv(dir: &Path) -> Result<usize, LearnerError> {
         .copied()
         .chain(rest.iter().map(|k| k.as_str()))
         .collect();
-    let mut out = columns.join(",") + "\n";
-    for r in &records {
-        let cells: Vec<String> = columns
-            .iter()
-            .map(|c| match r.get(*c) {
-                None | Some(serde_json::Value::Null) => String::new(),
-                Some(serde_json::Value::String(s)) => csv_quote(s),
-                Some(v) => csv_quote(&v.to_string()),
-            })
-            .collect();
-        out.push_str(&cells.join(","));
-        out.push('\n');
-    }
     let path = dir.join(METRICS_CSV);
-    let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, out).map_err(|e| LearnerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, &path).map_err(|e| LearnerError::io(&path, e))?;
-    Ok(records.len())
-}
-
-/// A CSV cell (RFC 4180 quoting when needed).
-fn csv_quote(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
+    let io = |e: csv::Error| LearnerError::io(&path, e);
+    let mut out = csv::Writer::from_writer(Vec::new());
+    out.write_record(&columns).map_err(io)?;
+    for r in &records {
+        out.write_record(columns.iter().map(|c| match r.get(*c) {
+            None | Some(serde_json::Value::Null) => String::new(),
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(v) => v.to_string(),
+        }))
+        .map_err(io)?;
     }
+    let bytes = out
+        .into_inner()
+        .map_err(|e| LearnerError::io(&path, e.into_error()))?;
+    write_atomic(&path, &bytes).map_err(|e| LearnerError::io(&path, e))?;
+    Ok(records.len())
 }
 
 /// A saved policy: flat parameters and the observation normaliser it is used with.
@@ -211,12 +202,10 @@ pub fn peak_rss_mib() -> f64 {
     ru.ru_maxrss as f64 / 1024.0
 }
 
-/// Writes `value` as pretty JSON to `path` atomically (temporary file, then rename).
+/// Writes `value` as pretty JSON to `path` atomically ([`write_atomic`]).
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), LearnerError> {
-    let tmp = path.with_extension("json.tmp");
     let text = serde_json::to_string_pretty(value).map_err(|e| LearnerError::io(path, e))?;
-    std::fs::write(&tmp, text + "\n").map_err(|e| LearnerError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| LearnerError::io(path, e))
+    write_atomic(path, (text + "\n").as_bytes()).map_err(|e| LearnerError::io(path, e))
 }
 
 /// Reads JSON from `path`.
