@@ -1087,9 +1087,9 @@ mod tests {
     /// The error of loading `text` as `f.toml` on top of the cartpole defaults: one line that
     /// names the file.
     fn load_error(text: &str) -> String {
-        let e = Config::from_toml_str(text, "f.toml", "cartpole")
-            .unwrap_err()
-            .to_string();
+        let e = crate::error::error_chain(
+            &Config::from_toml_str(text, "f.toml", "cartpole").unwrap_err(),
+        );
         assert!(!e.contains('\n'), "{e}");
         assert!(e.starts_with("f.toml: "), "{e}");
         e

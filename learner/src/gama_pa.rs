@@ -36,7 +36,7 @@ use dail_common::config::{BcConfig, PolicyConfig};
 use dail_common::gama_pa_config::GamaPaConfig;
 use dail_common::logits::{sigmoid, softmax_backward, softmax_in_place, softplus};
 use dail_common::nn::{Activation, Adam, Mlp, NnError};
-use dail_common::normalizer::{ObsNormalizer, RunningMeanStd};
+use dail_common::normalizer::RunningMeanStd;
 use dail_common::policy::{ActionHead, Policy};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -56,18 +56,9 @@ pub const MODEL_FILE: &str = "gama_pa.json";
 /// training measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GamaPaModel {
-    /// Normaliser of learner-domain observations (φ's input).
-    pub learner_norm: ObsNormalizer,
-    /// φ: normalised learner observation → normalised expert observation.
-    pub state_map: SavedNet,
-    /// π_y's network (normalised expert observation → logits or means).
-    pub expert_policy: SavedNet,
-    /// π_y's action head.
-    pub expert_head: ActionHead,
-    /// ψ: expert action vector → learner action logits or pre-tanh values.
-    pub action_map: SavedNet,
-    /// The learner domain's action space.
-    pub learner_action: SavedAction,
+    /// The deployable policy (its fields stand at the top level of `gama_pa.json`).
+    #[serde(flatten)]
+    pub adapted: AdaptedModel,
     /// What the training measured.
     pub stats: GamaPaStats,
 }
@@ -105,21 +96,9 @@ pub struct GamaPaStats {
 }
 
 impl GamaPaModel {
-    /// The deployable part: what `ψ ∘ π_y ∘ φ` needs to act (the form actors evaluate).
-    pub fn adapted(&self) -> AdaptedModel {
-        AdaptedModel {
-            learner_norm: self.learner_norm.clone(),
-            state_map: self.state_map.clone(),
-            expert_policy: self.expert_policy.clone(),
-            expert_head: self.expert_head.clone(),
-            action_map: self.action_map.clone(),
-            learner_action: self.learner_action.clone(),
-        }
-    }
-
     /// Builds the adapted policy.
     pub fn policy(&self) -> Result<AdaptedPolicy, NnError> {
-        self.adapted().policy()
+        self.adapted.policy()
     }
 }
 
@@ -704,16 +683,18 @@ impl GamaPa {
 
         // 5. The adapted policy ψ ∘ π_y ∘ φ.
         self.model = Some(GamaPaModel {
-            learner_norm: norm_x,
-            state_map: SavedNet::of(&nets.phi.net),
-            expert_policy: SavedNet::of(&nets.pi.net),
-            expert_head: head,
-            action_map: SavedNet::of(&nets.psi.net),
-            learner_action: match &inp.learner_dims.action {
-                ActionKind::Discrete(n) => SavedAction::Discrete(*n),
-                ActionKind::Continuous { low, high, .. } => SavedAction::Continuous {
-                    low: low.clone(),
-                    high: high.clone(),
+            adapted: AdaptedModel {
+                learner_norm: norm_x,
+                state_map: SavedNet::of(&nets.phi.net),
+                expert_policy: SavedNet::of(&nets.pi.net),
+                expert_head: head,
+                action_map: SavedNet::of(&nets.psi.net),
+                learner_action: match &inp.learner_dims.action {
+                    ActionKind::Discrete(n) => SavedAction::Discrete(*n),
+                    ActionKind::Continuous { low, high, .. } => SavedAction::Continuous {
+                        low: low.clone(),
+                        high: high.clone(),
+                    },
                 },
             },
             stats,
@@ -885,14 +866,16 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(5);
         let n = nets(continuous(), ActionHead::Gaussian { dim: 1 }, &mut rng);
         let model = GamaPaModel {
-            learner_norm: RunningMeanStd::new(4).snapshot(10.0, true),
-            state_map: SavedNet::of(&n.phi.net),
-            expert_policy: SavedNet::of(&n.pi.net),
-            expert_head: n.pi.head.clone(),
-            action_map: SavedNet::of(&n.psi.net),
-            learner_action: SavedAction::Continuous {
-                low: vec![-2.0],
-                high: vec![2.0],
+            adapted: AdaptedModel {
+                learner_norm: RunningMeanStd::new(4).snapshot(10.0, true),
+                state_map: SavedNet::of(&n.phi.net),
+                expert_policy: SavedNet::of(&n.pi.net),
+                expert_head: n.pi.head.clone(),
+                action_map: SavedNet::of(&n.psi.net),
+                learner_action: SavedAction::Continuous {
+                    low: vec![-2.0],
+                    high: vec![2.0],
+                },
             },
             stats: GamaPaStats::default(),
         };

@@ -577,7 +577,7 @@ impl<S: Service> Learner<S> {
                     st.reconstruction_loss,
                     st.fit_seconds
                 );
-                let flat = model.adapted().to_flat();
+                let flat = model.adapted.to_flat();
                 // The actors waited while the alignment ran: their silence was not death.
                 let now = Instant::now();
                 self.actors.values_mut().for_each(|a| a.last_seen = now);
