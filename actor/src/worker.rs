@@ -201,7 +201,8 @@ impl<S: Service> ActorWorker<S> {
             state: ActorState::Starting,
             stats: ActorStats::default(),
             eval_jobs: VecDeque::new(),
-            eval_envs: vec![],
+            // Built now, so no evaluation waits for a model to load.
+            eval_envs: vec![(EvalDomain::Learner, make_env_with(cfg.env_id(), &domain)?)],
             eval_domains: EvalDomains {
                 learner: (cfg.env_id().to_string(), domain),
                 expert: (cfg.expert_env_id().to_string(), expert_domain(cfg)),
