@@ -58,7 +58,7 @@ impl DemoRows {
                 ),
                 _ => String::new(),
             };
-            LearnerError::Demos(format!("{}{hint}", dail_common::error::error_chain(&e)))
+            LearnerError::Demos { hint, source: e }
         })?;
         if max_episodes > 0 && demos.episodes() > max_episodes {
             let (start, len) = demos.episode(max_episodes - 1);

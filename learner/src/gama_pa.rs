@@ -588,12 +588,11 @@ impl GamaPa {
         }
         let n_dyn = dyn_data.obs.len() / dx;
         if n_dyn == 0 || expert_pairs.is_empty() || l.rows() == 0 {
-            return Err(LearnerError::Algorithm(format!(
-                "gama-pa needs learner-domain transitions ({n_dyn}), expert-domain transitions \
-                 ({}) and learner-domain alignment rows ({}): raise run.total_env_steps",
-                expert_pairs.len(),
-                l.rows()
-            )));
+            return Err(LearnerError::GamaPaData {
+                dynamics: n_dyn,
+                expert: expert_pairs.len(),
+                alignment: l.rows(),
+            });
         }
         let mut rms = RunningMeanStd::new(dx);
         rms.update_strided(&dyn_data.obs, dx, n_dyn);

@@ -36,7 +36,7 @@ use serde_json::json;
 
 use crate::algo::{Algo, DemoRows};
 use crate::bc;
-use crate::error::LearnerError;
+use crate::error::{LearnerError, RestoreError};
 use crate::rollout::Batch;
 use crate::run_files::{
     write_json, write_metrics_csv, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE,
@@ -1028,8 +1028,7 @@ impl<S: Service> Learner<S> {
         let dir = self.run_dir.join(CHECKPOINT_DIR);
         let path = self
             .checkpoint()
-            .write(&dir, self.cfg.run.keep_checkpoints)
-            .map_err(|e| LearnerError::Checkpoint(dail_common::error::error_chain(&e)))?;
+            .write(&dir, self.cfg.run.keep_checkpoints)?;
         tracing::debug!(path = %path.display(), "checkpoint written");
         write_metrics_csv(&self.run_dir)?;
         Ok(path)
@@ -1039,13 +1038,11 @@ impl<S: Service> Learner<S> {
     /// files, each reported). Returns the update it resumed at.
     pub fn resume_from_newest(&mut self) -> Result<u64, LearnerError> {
         let dir = self.run_dir.join(CHECKPOINT_DIR);
-        let found = newest_valid(&dir, Some((self.cfg.task.as_str(), self.cfg.algo.as_str())))
-            .map_err(|e| LearnerError::Checkpoint(dail_common::error::error_chain(&e)))?;
+        let found = newest_valid(&dir, Some((self.cfg.task.as_str(), self.cfg.algo.as_str())))?;
         let Some((ckpt, path, skipped)) = found else {
-            return Err(LearnerError::Checkpoint(format!(
-                "no checkpoint in {} to resume from",
-                dir.display()
-            )));
+            return Err(LearnerError::NoCheckpoint {
+                dir: dir.display().to_string(),
+            });
         };
         for e in skipped {
             tracing::warn!(
@@ -1054,7 +1051,10 @@ impl<S: Service> Learner<S> {
             );
         }
         self.restore(&ckpt)
-            .map_err(|e| LearnerError::Checkpoint(format!("checkpoint {}: {e}", path.display())))?;
+            .map_err(|source| LearnerError::Restore {
+                path: path.display().to_string(),
+                source,
+            })?;
         tracing::info!(
             update = ckpt.update,
             policy_version = ckpt.policy_version,
@@ -1075,40 +1075,53 @@ impl<S: Service> Learner<S> {
         Ok(ckpt.update)
     }
 
-    fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
+    fn restore(&mut self, c: &Checkpoint) -> Result<(), RestoreError> {
         use dail_common::torch_names::{check_layout, mlp_params, policy_params, VALUE};
-        check_layout(c).map_err(|e| e.to_string())?;
-        let t = |name: &str| -> Result<&[f32], String> {
+        let layout = |what: &str| {
+            let what = what.to_string();
+            move |source| RestoreError::Layout { what, source }
+        };
+        let net = |what: &str| {
+            let what = what.to_string();
+            move |source| RestoreError::Net { what, source }
+        };
+        let json = |what: &str| {
+            let what = what.to_string();
+            move |source| RestoreError::Json { what, source }
+        };
+        check_layout(c).map_err(layout("layout"))?;
+        let t = |name: &str| -> Result<&[f32], RestoreError> {
             c.tensor(name)
                 .map(|t| t.data.as_slice())
-                .ok_or_else(|| format!("tensor `{name}` missing"))
+                .ok_or_else(|| RestoreError::MissingTensor(name.to_string()))
         };
         let m = &c.meta;
-        let get_u64 = |v: &serde_json::Value, k: &str| -> Result<u64, String> {
-            v[k].as_u64().ok_or_else(|| format!("meta `{k}` missing"))
+        let get_u64 = |v: &serde_json::Value, k: &str| -> Result<u64, RestoreError> {
+            v[k].as_u64()
+                .ok_or_else(|| RestoreError::MissingMeta(k.to_string()))
         };
         let mut policy = self.trpo.policy.clone();
-        let p = policy_params(c, &policy).map_err(|e| format!("policy: {e}"))?;
-        policy.set_params(&p).map_err(|e| format!("policy: {e}"))?;
+        let p = policy_params(c, &policy).map_err(layout("policy"))?;
+        policy.set_params(&p).map_err(net("policy"))?;
         let mut value = self.trpo.value.clone();
-        let p = mlp_params(c, VALUE, value.sizes()).map_err(|e| format!("value: {e}"))?;
-        value.set_params(&p).map_err(|e| format!("value: {e}"))?;
+        let p = mlp_params(c, VALUE, value.sizes()).map_err(layout("value"))?;
+        value.set_params(&p).map_err(net("value"))?;
         let (vm, vv) = (t("adam.value.m")?, t("adam.value.v")?);
         if vm.len() != value.num_params() || vv.len() != value.num_params() {
-            return Err("value Adam state has the wrong length".into());
+            return Err(RestoreError::Shape("value Adam state"));
         }
-        let rms: RunningMeanStd = serde_json::from_value(m["normalizer"].clone())
-            .map_err(|e| format!("normalizer: {e}"))?;
+        let rms: RunningMeanStd =
+            serde_json::from_value(m["normalizer"].clone()).map_err(json("normalizer"))?;
         if rms.mean.len() != self.spec.obs_dim {
-            return Err("normalizer has the wrong dimension".into());
+            return Err(RestoreError::Shape("normalizer"));
         }
         if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &mut self.algo {
             let a = &m["algo_state"];
-            let ts: Vec<u64> = serde_json::from_value(a["adam_t"].clone())
-                .map_err(|e| format!("algo_state.adam_t: {e}"))?;
+            let ts: Vec<u64> =
+                serde_json::from_value(a["adam_t"].clone()).map_err(json("algo_state.adam_t"))?;
             let mut st = gan.state();
             let obs_stats = serde_json::from_value(a["obs_stats"].clone())
-                .map_err(|e| format!("algo_state.obs_stats: {e}"))?;
+                .map_err(json("algo_state.obs_stats"))?;
             st.obs_stats = obs_stats;
             let sizes = gan.networks().map(|(_, net)| net.sizes().to_vec());
             for (i, ((name, p, adam), sizes)) in [
@@ -1125,13 +1138,12 @@ impl<S: Service> Learner<S> {
             .enumerate()
             {
                 *p = mlp_params(c, &format!("gan.{name}"), &sizes)
-                    .map_err(|e| format!("gan.{name}: {e}"))?;
+                    .map_err(layout(&format!("gan.{name}")))?;
                 adam.m = t(&format!("adam.gan.{name}.m"))?.to_vec();
                 adam.v = t(&format!("adam.gan.{name}.v"))?.to_vec();
-                adam.t = *ts.get(i).ok_or("algo_state.adam_t too short")?;
+                adam.t = *ts.get(i).ok_or(RestoreError::Shape("algo_state.adam_t"))?;
             }
-            gan.load_state(st)
-                .map_err(|e| dail_common::error::error_chain(&e))?;
+            gan.load_state(st).map_err(RestoreError::Gan)?;
         }
         let cm = &m["counters"];
         self.counters = Counters {
@@ -1155,11 +1167,10 @@ impl<S: Service> Learner<S> {
             .snapshot(self.cfg.policy.obs_clip, self.cfg.policy.normalize_obs);
         self.version = c.policy_version;
         self.next_eval_at = get_u64(m, "next_eval_at")?;
-        self.reached =
-            serde_json::from_value(m["reached"].clone()).map_err(|e| format!("reached: {e}"))?;
+        self.reached = serde_json::from_value(m["reached"].clone()).map_err(json("reached"))?;
         self.wall_offset = m["wall_seconds"].as_f64().unwrap_or(0.0);
-        self.eval_to_start = serde_json::from_value(m["pending_eval"].clone())
-            .map_err(|e| format!("pending_eval: {e}"))?;
+        self.eval_to_start =
+            serde_json::from_value(m["pending_eval"].clone()).map_err(json("pending_eval"))?;
         self.batch.clear();
         self.steps_at_last_update = self.counters.env_steps;
         Ok(())
@@ -1202,11 +1213,7 @@ impl<S: Service> Learner<S> {
         let saved = SavedPolicy::capture(&self.trpo.policy, &self.norm, self.version);
         write_json(&self.run_dir.join(POLICY_FILE), &saved)?;
         let Some((eval, eval_seconds)) = self.final_eval.take() else {
-            return Err(LearnerError::Algorithm(
-                "stopped before the final evaluation: no summary written (resume the run to \
-                 finish it)"
-                    .into(),
-            ));
+            return Err(LearnerError::NoFinalEvaluation);
         };
         let summary = Summary {
             task: self.cfg.task.clone(),

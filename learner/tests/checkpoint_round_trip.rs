@@ -100,7 +100,8 @@ fn a_resumed_learner_writes_back_the_checkpoint_it_read() {
     old.tensors = vec![Tensor::new("policy", vec![3], vec![0.0; 3])];
     old.write(&c_dir.join("checkpoints"), 0).unwrap();
     let mut c = learner(2, &c_dir);
-    let e = c.resume_from_newest().unwrap_err().to_string();
+    // The whole chain: the file, then what does not fit.
+    let e = dail_common::error::error_chain(&c.resume_from_newest().unwrap_err());
     assert!(e.contains("flat-tensor layout of an earlier build"), "{e}");
     assert!(e.contains("ckpt-00000007.safetensors"), "{e}");
     for d in [a_dir, b_dir, c_dir] {
