@@ -2,7 +2,7 @@
 //! adaptation (a state map φ into the expert domain, the expert-domain policy π_y, an action
 //! map ψ back), as the learner trains it (`dail-learner`'s `gama_pa`) and as actors evaluate it.
 //!
-//! It travels to the actors as one flat `[f32]` ([`AdaptedPolicy::to_flat`]), which describes
+//! It travels to the actors as one flat `[f32]` ([`AdaptedModel::to_flat`]), which describes
 //! itself: every network's layer sizes and activation, the normaliser and both action spaces.
 
 use serde::{Deserialize, Serialize};
