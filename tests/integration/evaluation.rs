@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, scratch, show, write_config};
+use dail_tests::{read_json, scratch, train_ok, write_config};
 
 /// The final evaluation of BC (the policy's mode) and of the random control (per-episode
 /// action streams), split over 1 and over 3 actor processes: the summaries agree to the bit.
@@ -22,17 +22,7 @@ fn evaluation_does_not_depend_on_how_many_actors_run_it() {
                 ),
             );
             let run = dir.join("run");
-            let out = run_dail(
-                &[
-                    "train",
-                    "--config",
-                    cfg.to_str().unwrap(),
-                    "--out",
-                    run.to_str().unwrap(),
-                ],
-                Duration::from_secs(300),
-            );
-            assert!(out.status.success(), "{algo} × {actors}: {}", show(&out));
+            train_ok(&cfg, &run, Duration::from_secs(300));
             let s = read_json(&run.join("summary.json"));
             assert_eq!(s["eval_episodes"], 100);
             assert!(s["final_eval_seconds"].as_f64().is_some_and(|t| t > 0.0));

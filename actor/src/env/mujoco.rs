@@ -55,6 +55,17 @@ fn compile(path: &Path, env: &'static str, assets_var: &'static str) -> Result<M
     })
 }
 
+/// A MuJoCo env family's model folder: `$var` when set, else `third_party/<sub>` of this
+/// workspace (filled by `scripts/setup_mujoco.sh`).
+pub(crate) fn assets_dir(var: &str, sub: &str) -> std::path::PathBuf {
+    match std::env::var_os(var) {
+        Some(dir) => std::path::PathBuf::from(dir),
+        None => std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../third_party")
+            .join(sub),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -132,16 +132,9 @@ impl From<&dail_common::config::DomainConfig> for AdroitDomain {
 /// The folder the Adroit MJCF files are read from: `$DAIL_ADROIT_ASSETS` when set, else
 /// `third_party/mujoco/adroit_hand` of this workspace (filled by `scripts/setup_mujoco.sh`).
 pub fn assets_dir() -> PathBuf {
-    match std::env::var_os(ASSETS_ENV_VAR) {
-        Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../third_party/mujoco/adroit_hand"
-        )),
-    }
+    super::mujoco::assets_dir(ASSETS_ENV_VAR, "mujoco/adroit_hand")
 }
 
-/// The action space of an Adroit task with `n` actuators: `Box(-1, 1, (n,))`.
 mod sealed {
     /// Keeps [`super::Task`] implemented by this crate only.
     pub trait Sealed {}

@@ -69,13 +69,7 @@ pub const N_SUB_STEPS: usize = 1;
 /// The folder the suite's MJCF files are read from: `$DAIL_DMC_ASSETS` when set, else
 /// `third_party/dm_control/suite` of this workspace (filled by `scripts/setup_mujoco.sh`).
 pub fn assets_dir() -> PathBuf {
-    match std::env::var_os(ASSETS_ENV_VAR) {
-        Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../third_party/dm_control/suite"
-        )),
-    }
+    super::mujoco::assets_dir(ASSETS_ENV_VAR, "dm_control/suite")
 }
 
 mod sealed {
