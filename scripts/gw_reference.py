@@ -16,7 +16,9 @@ The problems are fixed by the seed, so a rerun with the pinned versions writes t
   For each, ``ot.gromov.gromov_wasserstein`` (exact, conditional gradient, defaults) and
   ``ot.gromov.entropic_gromov_wasserstein`` (``solver='PGD'``, defaults ``max_iter=1000``,
   ``tol=1e-9``) for epsilon in {5e-3, 1e-2, 1e-1}, all with ``loss_fun='square_loss'`` and
-  ``log=True`` (the loss is ``log['gw_dist']``).
+  ``log=True`` (the loss is ``log['gw_dist']``); with the exact coupling, GWIL's per-step
+  rewards ``-(tensor_product(init_matrix(...), T) * T).sum(axis=0)`` as the GWIL reference
+  code computes them.
 * emd.json: ``ot.emd`` on random cost matrices (distinct costs, so that the optimal plan is
   unique), one with zero weights, and one with few distinct integer costs (``"ties": true``:
   many optimal plans, to check that the network simplex breaks ties as POT's does), and one
@@ -96,8 +98,12 @@ def gw_problems(rng: np.random.Generator) -> list[dict]:
         c1, c2, p, q = pr["c1"], pr["c2"], pr["p"], pr["q"]
         (t, log), warn = caught(lambda: ot.gromov.gromov_wasserstein(
             c1, c2, p, q, loss_fun="square_loss", log=True))
+        # GWIL's per-step reward of the second trajectory (facebookresearch/gwil,
+        # replay_buffer.compute_gw_reward): minus the column sums of tens * T.
+        const_c, h1, h2 = ot.gromov.init_matrix(c1, c2, p, q, loss_fun="square_loss")
+        rewards = -(ot.gromov.tensor_product(const_c, h1, h2, t) * t).sum(axis=0)
         exact = dict(plan=flat(t), loss=float(log["gw_dist"]), iterations=len(log["loss"]) - 1,
-                     warnings=warn)
+                     warnings=warn, gwil_rewards=flat(rewards))
         entropic = []
         for eps in EPSILONS:
             (t, log), warn = caught(lambda: ot.gromov.entropic_gromov_wasserstein(

@@ -15,6 +15,7 @@ use crate::dail_gan_config::DailGanConfig;
 use crate::dail_gan_tp_config::DailGanTpConfig;
 use crate::error::CommonError;
 use crate::gama_pa_config::GamaPaConfig;
+use crate::gwil_config::GwilConfig;
 
 /// The whole configuration of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,7 +29,8 @@ pub struct Config {
     /// `dmc-pendulum-acrobot`, `dmc-acrobot-cartpole`).
     pub task: String,
     /// Algorithm (see [`ALGOS`]): `trpo` (true reward, upper bound), `dail-gan`, `dail-gan-tp`
-    /// (third-person DAIL-GAN: also the expert domain's random-policy episodes), `gail`
+    /// (third-person DAIL-GAN: also the expert domain's random-policy episodes), `gwil`
+    /// (Gromov–Wasserstein imitation: one expert-domain demonstration), `gail`
     /// (same-domain, learner-domain demos), `bc` (learner-domain demos), `const-reward` (TRPO on
     /// a reward of 1 per step: the survival-bias control), `random` (uniform random actions),
     /// `gama-pa` (the GAMA-PA baseline: alignment, then zero-shot adaptation; offline).
@@ -69,6 +71,9 @@ pub struct Config {
     /// versus non-expert rows of the expert domain on features that a domain classifier cannot
     /// tell apart (see `docs/dail-gan.md`, *The third-person variant*).
     pub dail_gan_tp: DailGanTpConfig,
+    /// GWIL (`--algo gwil`): per-step rewards from a Gromov–Wasserstein coupling of each
+    /// learner episode with one expert trajectory (see `docs/gwil.md`).
+    pub gwil: GwilConfig,
     /// The GAMA-PA baseline (see `docs/gama-pa.md`).
     pub gama_pa: GamaPaConfig,
     /// Shared-memory transport.
@@ -335,7 +340,7 @@ pub struct BcConfig {
     /// Algorithms that train on rollouts (`trpo`, `dail-gan`, `dail-gan-tp`, `gail`,
     /// `const-reward`): before the first rollout, initialise the policy and the observation
     /// normaliser by behavioural cloning on demonstrations (as DAPG does), then train as usual.
-    /// `dail-gan` and `dail-gan-tp` clone the expert-domain demonstrations (so both domains must
+    /// `dail-gan`, `dail-gan-tp` and `gwil` clone the expert-domain demonstrations (so both domains must
     /// share one environment: the Adroit tasks), the others the learner-domain ones. The observation normaliser then stays the
     /// demonstrations' for the whole run.
     pub warm_start: bool,
@@ -459,6 +464,7 @@ impl Default for Config {
             dail_gan: DailGanConfig::default(),
             gail: DailGanConfig::gail(),
             dail_gan_tp: DailGanTpConfig::default(),
+            gwil: GwilConfig::default(),
             gama_pa: GamaPaConfig::default(),
             transport: TransportConfig::default(),
             supervision: SupervisionConfig::default(),
@@ -649,10 +655,11 @@ pub const ADROIT_IMITATION_STEPS: u64 = 1_000_000;
 pub const GAMA_PA_EXPLORATION_STEPS: u64 = 20_000;
 
 /// Algorithms this build knows.
-pub const ALGOS: [&str; 8] = [
+pub const ALGOS: [&str; 9] = [
     "trpo",
     "dail-gan",
     "dail-gan-tp",
+    "gwil",
     "gail",
     "bc",
     "const-reward",
@@ -724,6 +731,7 @@ impl Config {
         self.run.total_env_steps = DMC_TRPO_STEPS;
         self.run.eval_every_steps = 100_000;
         self.run.eval_episodes = 10;
+        self.gwil = GwilConfig::dmc();
     }
 
     /// The Adroit defaults (Door, Hammer: 39 / 46 observations, 28 / 26 actions in [−1, 1],
@@ -903,7 +911,7 @@ impl Config {
         }
         if self.run.benchmark_target_return.is_some() {
             match algo {
-                "dail-gan" | "dail-gan-tp" | "gail" | "const-reward" => {}
+                "dail-gan" | "dail-gan-tp" | "gwil" | "gail" | "const-reward" => {}
                 "trpo" => {
                     return Err((
                         "run.benchmark_target_return",
@@ -1004,6 +1012,7 @@ impl Config {
         self.dail_gan.validate_as("dail_gan")?;
         self.gail.validate_as("gail")?;
         self.dail_gan_tp.validate()?;
+        self.gwil.validate()?;
         self.gama_pa.validate()?;
         if self.run.final_eval_episodes == 0 {
             return bad("run.final_eval_episodes", "must be at least 1");
@@ -1012,7 +1021,7 @@ impl Config {
             return bad(e.0, &e.1);
         }
         let t = self.task_spec();
-        let expert_demos_bc = matches!(self.algo.as_str(), "dail-gan" | "dail-gan-tp");
+        let expert_demos_bc = matches!(self.algo.as_str(), "dail-gan" | "dail-gan-tp" | "gwil");
         if expert_demos_bc && self.bc.warm_start && t.expert_env != t.learner_env {
             return bad(
                 "bc.warm_start",
@@ -1314,7 +1323,7 @@ mod tests {
         for algo in ALGOS {
             let text = format!("algo = \"{algo}\"\n[run]\nbenchmark_target_return = 475.0\n");
             match algo {
-                "dail-gan" | "dail-gan-tp" | "gail" | "const-reward" => {
+                "dail-gan" | "dail-gan-tp" | "gwil" | "gail" | "const-reward" => {
                     let c = Config::from_toml_str(&text, "f.toml", "pendulum-cartpole").unwrap();
                     assert_eq!(c.stop_target(), Some(475.0), "{algo}");
                     assert_eq!(c.run.target_return, None, "{algo}");

@@ -17,10 +17,11 @@ use crate::config::Config;
 use crate::error::CommonError;
 
 /// The source files whose structs and enums make up [`Config`].
-pub const SOURCES: [&str; 5] = [
+pub const SOURCES: [&str; 6] = [
     include_str!("config.rs"),
     include_str!("dail_gan_config.rs"),
     include_str!("dail_gan_tp_config.rs"),
+    include_str!("gwil_config.rs"),
     include_str!("gama_pa_config.rs"),
     include_str!("nn.rs"),
 ];

@@ -10,6 +10,7 @@
 //! - [`logits`]: sigmoid, softplus, softmax (and its backward), log-sum-exp, argmax;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`dail_gan_tp_config`]: the third-person DAIL-GAN's hyper-parameters (`[dail_gan_tp]`);
+//! - [`gwil_config`]: GWIL's hyper-parameters (`[gwil]`);
 //! - [`gama_pa_config`]: the GAMA-PA baseline's hyper-parameters;
 //! - [`demos`]: expert demonstrations (`.npz` + JSON metadata), validated on load;
 //! - [`dapg`]: the DAPG expert policies of the Adroit tasks (loading, forward pass);
@@ -34,6 +35,7 @@ pub mod env_spec;
 pub mod error;
 pub mod eval_result;
 pub mod gama_pa_config;
+pub mod gwil_config;
 pub mod logits;
 pub mod nn;
 pub mod normalizer;

@@ -275,7 +275,11 @@ fn trpo_update(cfg: &Config, spec: &EnvSpec, secs: f64) -> (f64, usize) {
     let horizon = spec.max_episode_steps;
     b.terminated = (0..n).map(|_| false).collect();
     b.truncated = (0..n).map(|i| i % horizon == horizon - 1).collect();
-    b.segments.push(Segment { start: 0, len: n });
+    b.segments.push(Segment {
+        start: 0,
+        len: n,
+        ..Segment::default()
+    });
     let rewards = b.env_rewards.clone();
     let norm = ObsNormalizer::identity(od);
     // Each update changes the policy, so the batch's logp goes stale: that only changes the

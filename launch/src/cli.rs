@@ -155,7 +155,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub task: Option<String>,
     /// Algorithm: trpo, dail-gan, dail-gan-tp (third-person: also the expert domain's
-    /// random-policy episodes), gail, bc, const-reward, random, gama-pa.
+    /// random-policy episodes), gwil (Gromov-Wasserstein imitation from one expert-domain
+    /// demonstration), gail, bc, const-reward, random, gama-pa.
     #[arg(long)]
     pub algo: Option<String>,
     /// Number of actor processes.

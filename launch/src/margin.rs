@@ -3,7 +3,10 @@
 //! `(method − best control) / (same-domain TRPO − best control)`.
 //!
 //! The controls are the scores any policy earns without the expert: a constant reward of +1
-//! or −1 (what an adversarial reward's sign alone teaches) and uniform random actions. A margin
+//! or −1 (what an adversarial reward's sign alone teaches), uniform random actions, and the
+//! method's own **wrong-expert** control — the same method fed a uniform-random policy's
+//! episodes instead of the expert's (column `<method>-wrong-expert`, `[demos] wrong_expert`),
+//! where the report has it. A margin
 //! near 0 means the method did no better than its reward's sign; 1 means it matched TRPO on the
 //! true reward. A task where TRPO does not beat the best control has no margin: nothing there
 //! separates imitation from the controls.
@@ -15,9 +18,19 @@ pub const CONTROLS: [&str; 3] = ["const+1", "const-1", "random"];
 /// bound) and its BC warm-started variant, and the warm-started constant control.
 const NOT_IMITATION: [&str; 3] = ["trpo", "trpo-bc", "const-bc"];
 
+/// The suffix of a method's wrong-expert control column.
+pub const WRONG_EXPERT_SUFFIX: &str = "-wrong-expert";
+
+/// The column of `method`'s wrong-expert control.
+pub fn wrong_expert_of(method: &str) -> String {
+    format!("{method}{WRONG_EXPERT_SUFFIX}")
+}
+
 /// Whether a report column is an imitation method (one that gets a margin).
 pub fn is_imitation(label: &str) -> bool {
-    !CONTROLS.contains(&label) && !NOT_IMITATION.contains(&label)
+    !CONTROLS.contains(&label)
+        && !NOT_IMITATION.contains(&label)
+        && !label.ends_with(WRONG_EXPERT_SUFFIX)
 }
 
 /// What a margin is measured against: the best control and same-domain TRPO.
@@ -96,8 +109,16 @@ mod tests {
         for l in CONTROLS.iter().chain(&NOT_IMITATION) {
             assert!(!is_imitation(l), "{l}");
         }
-        for l in ["dail-gan", "gail", "bc", "gama-pa", "dail-gan-coop-abs"] {
+        for l in [
+            "dail-gan",
+            "gail",
+            "bc",
+            "gama-pa",
+            "dail-gan-coop-abs",
+            "gwil",
+        ] {
             assert!(is_imitation(l), "{l}");
+            assert!(!is_imitation(&wrong_expert_of(l)), "{l}");
         }
     }
 }

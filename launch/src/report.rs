@@ -37,8 +37,12 @@ const COOP_WARM: &str = "[bc]\nwarm_start = true\n[run]\ntotal_env_steps = 20000
     [dail_gan]\nreward = \"sign_neutral\"\nfeature_objective = \"cooperative\"\nd_steps = 10\n\
     domain_flag = false\n";
 
+/// The wrong-expert control of a method: its expert-domain demonstrations replaced by a
+/// uniform-random policy's episodes (`demos/<env>-random.npz`).
+const WRONG: &str = "[demos]\nwrong_expert = true\n";
+
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 16] = [
+pub const METHODS: [Method; 20] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -76,6 +80,12 @@ pub const METHODS: [Method; 16] = [
         same_env_only: false,
     },
     Method {
+        label: "gwil",
+        algo: "gwil",
+        toml: "",
+        same_env_only: false,
+    },
+    Method {
         label: "gama-pa",
         algo: "gama-pa",
         toml: "",
@@ -109,6 +119,24 @@ pub const METHODS: [Method; 16] = [
         label: "random",
         algo: "random",
         toml: "",
+        same_env_only: false,
+    },
+    Method {
+        label: "dail-gan-wrong-expert",
+        algo: "dail-gan",
+        toml: WRONG,
+        same_env_only: false,
+    },
+    Method {
+        label: "dail-gan-tp-wrong-expert",
+        algo: "dail-gan-tp",
+        toml: WRONG,
+        same_env_only: false,
+    },
+    Method {
+        label: "gwil-wrong-expert",
+        algo: "gwil",
+        toml: WRONG,
         same_env_only: false,
     },
     Method {
@@ -641,14 +669,25 @@ fn margins(md: &mut String, tasks: &[String], methods: &[Method], rows: &Rows) {
             b.best_control.0, b.best_control.1, b.trpo
         );
         for m in &imitation {
-            match rows.get(&(t.clone(), m.label.to_string())) {
-                Some(r) => match b.margin(r.mean) {
-                    Some(x) => {
-                        let _ = write!(line, " {x:.2}{} |", r.mark());
-                    }
-                    None => line.push_str(" no margin |"),
-                },
-                None => line.push_str(" — |"),
+            let Some(r) = rows.get(&(t.clone(), m.label.to_string())) else {
+                line.push_str(" — |");
+                continue;
+            };
+            // The method's own wrong-expert control joins the constant and random ones.
+            let wrong = margin::wrong_expert_of(m.label);
+            let mut own = controls.clone();
+            own.push((&wrong, mean(&wrong)));
+            let own = margin::Baselines::new(&own, mean("trpo")).expect("has b's controls");
+            match own.margin(r.mean) {
+                Some(x) => {
+                    let by = if own.best_control.0 == wrong {
+                        " (w)"
+                    } else {
+                        ""
+                    };
+                    let _ = write!(line, " {x:.2}{}{by} |", r.mark());
+                }
+                None => line.push_str(" no margin |"),
             }
         }
         lines.push(line);
@@ -661,7 +700,10 @@ fn margins(md: &mut String, tasks: &[String], methods: &[Method], rows: &Rows) {
         "\nImitation margin: (method − best control) / (same-domain TRPO − best control), the \
          controls being {}; 0 is the best control's score, 1 TRPO's on the true reward. \
          \"no margin\": TRPO does not beat the best control there. A row without control or \
-         TRPO runs of its own takes those of its learner environment's single-domain task.\n",
+         TRPO runs of its own takes those of its learner environment's single-domain task. A \
+         method's own wrong-expert control (the method fed a uniform-random policy's episodes, \
+         column `<method>-wrong-expert`) is one of its controls where it has runs; \"(w)\": it \
+         was the best one.\n",
         margin::CONTROLS.join(", ")
     );
     let mut head = "| task | best control | trpo |".to_string();

@@ -6,6 +6,7 @@
 //! | `const-reward` | `[const_reward] value` per step (+1: survival-bias control) | nothing |
 //! | `dail-gan`     | D(F(s, a)) as configured in `[dail_gan]`                  | expert-domain demos |
 //! | `dail-gan-tp`  | D_R(F(s)) as configured in `[dail_gan_tp]` (see [`crate::dail_gan_tp`]) | expert-domain demos and random-policy episodes |
+//! | `gwil`         | its share of a Gromov–Wasserstein coupling of its episode with an expert trajectory (`[gwil]`, see [`crate::gwil`]) | one expert-domain demonstration |
 //! | `gail`         | same-domain discriminator on (s, a) (`[gail]`)            | learner-domain demos |
 //! | `bc`           | — (offline: maximum likelihood on the demos, no updates)  | learner-domain demos |
 //! | `random`       | — (uniform random actions, no training)                   | nothing |
@@ -28,6 +29,7 @@ use crate::dail_gan::{ActionKind, DailGan, DailGanState, DomainDims, Transitions
 use crate::dail_gan_tp::{DailGanTp, DailGanTpState};
 use crate::error::LearnerError;
 use crate::gama_pa::{GamaPa, GamaPaInputs};
+use crate::gwil::{Gwil, GwilState};
 use crate::rollout::Batch;
 
 /// Demonstration rows with their within-episode step indices.
@@ -132,6 +134,13 @@ pub enum Algo {
         /// TRPO's discount, for `terminal_reward = absorbing`.
         gamma: f64,
     },
+    /// GWIL from one expert-domain demonstration.
+    Gwil {
+        /// The expert trajectory's geometry and the episodes in progress.
+        gwil: Box<Gwil>,
+        /// Expert-domain demonstrations (one episode of them is the expert trajectory).
+        expert: DemoRows,
+    },
     /// Same-domain GAIL from learner-domain demonstrations.
     Gail {
         /// The discriminator (DAIL-GAN's machinery with both domains equal, see `[gail]`).
@@ -220,6 +229,14 @@ impl Algo {
                     gamma: cfg.trpo.gamma,
                 }
             }
+            "gwil" => {
+                let rows = DemoRows::load(&cfg.demos.expert, expert, cfg.demos.max_episodes)?;
+                let gwil = Gwil::new(cfg.gwil.clone(), &rows, domain(expert), domain(learner))?;
+                Algo::Gwil {
+                    gwil: Box::new(gwil),
+                    expert: rows,
+                }
+            }
             "gail" => {
                 let rows = DemoRows::load(&cfg.demos.learner, learner, cfg.demos.max_episodes)?;
                 let gan = DailGan::new(cfg.gail.clone(), domain(learner), domain(learner), rng);
@@ -240,6 +257,7 @@ impl Algo {
                 Some(DiscriminatorState::Gan(gan.state()))
             }
             Algo::DailGanTp { tp, .. } => Some(DiscriminatorState::Tp(tp.state())),
+            Algo::Gwil { gwil, .. } => Some(DiscriminatorState::Gwil(gwil.state())),
             _ => None,
         }
     }
@@ -257,6 +275,7 @@ impl Algo {
             (Algo::DailGanTp { tp, .. }, Some(DiscriminatorState::Tp(s))) => {
                 tp.load_state(s).expect(ok);
             }
+            (Algo::Gwil { gwil, .. }, Some(DiscriminatorState::Gwil(s))) => gwil.load_state(s),
             (_, None) => {}
             _ => unreachable!("a state of another algorithm"),
         }
@@ -326,6 +345,12 @@ impl Algo {
                 let (r, neutral) = (tp.reward(&learner), tp.reward_sign_neutral(&learner));
                 finish_rewards(r, &neutral, absorbing, batch, *gamma, &mut m)
             }
+            Algo::Gwil { gwil, .. } => {
+                let (r, gm) = gwil.rewards(batch);
+                m.extend(gm);
+                m.insert("charts/reward_mean".into(), json!(mean(&r)));
+                r
+            }
             Algo::Bc | Algo::Random | Algo::GamaPa(_) => vec![0.0; n],
         };
         (rewards, m)
@@ -340,6 +365,8 @@ pub enum DiscriminatorState {
     Gan(DailGanState),
     /// Third-person DAIL-GAN's F, D_R, D_D.
     Tp(DailGanTpState),
+    /// GWIL's reward statistics (`standardize = "all"`).
+    Gwil(GwilState),
 }
 
 /// The last step of a discriminator reward, shared by DAIL-GAN, GAIL and the third-person
@@ -418,7 +445,11 @@ mod tests {
             b.terminated.push(i % 100 == 99);
             b.truncated.push(false);
         }
-        b.segments.push(Segment { start: 0, len: n });
+        b.segments.push(Segment {
+            start: 0,
+            len: n,
+            ..Segment::default()
+        });
         b
     }
 
@@ -445,7 +476,7 @@ mod tests {
     /// Imitation algorithms never see the env reward: garbage in its place changes nothing.
     #[test]
     fn imitation_updates_ignore_env_rewards() {
-        for algo in ["dail-gan", "dail-gan-tp", "gail", "const-reward"] {
+        for algo in ["dail-gan", "dail-gan-tp", "gwil", "gail", "const-reward"] {
             let (r1, p1) = run(algo, false);
             let (r2, p2) = run(algo, true);
             assert_eq!(r1, r2, "{algo}: rewards depend on the env reward");

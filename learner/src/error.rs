@@ -31,6 +31,9 @@ pub enum LearnerError {
         #[source]
         source: DemoError,
     },
+    /// GWIL's expert trajectory cannot be made from the expert-domain demonstrations.
+    #[error("gwil: {0}")]
+    GwilExpert(String),
     /// GAMA-PA has too little data for its alignment.
     #[error(
         "gama-pa needs learner-domain transitions ({dynamics}), expert-domain transitions \

@@ -205,6 +205,31 @@ pub fn gw_loss(
     Ok(Terms::new(c1, c2, p, q).loss(t))
 }
 
+/// The GW loss of the coupling `t` split by the columns of `t`: entry `j` is
+/// `Σ_i (tens ⊙ T)_ij` with `tens = constC − hC1 · T · hC2ᵀ` (POT's `tensor_product` after
+/// `init_matrix`), so the entries sum to [`gw_loss`]. GWIL's reward of step `j` of the second
+/// trajectory is minus entry `j` (the reference's `-(tens * T).sum(axis=0)`).
+///
+/// # Errors
+/// As [`gw_loss`].
+pub fn gw_column_losses(
+    c1: &Matrix,
+    c2: &Matrix,
+    p: &[f64],
+    q: &[f64],
+    t: &Matrix,
+) -> Result<Vec<f64>, TransportError> {
+    gw_loss(c1, c2, p, q, t)?;
+    let tens = Terms::new(c1, c2, p, q).tensor(t);
+    let mut out = vec![0.0; t.cols()];
+    for i in 0..t.rows() {
+        for (o, (a, b)) in out.iter_mut().zip(tens.row(i).iter().zip(t.row(i))) {
+            *o += a * b;
+        }
+    }
+    Ok(out)
+}
+
 /// POT's `init_matrix` for the square loss: `constC = (C1² p) 1ᵀ + 1 (q C2²ᵀ)`, `hC1 = C1`,
 /// `hC2 = 2 C2`, so that `constC − hC1 T hC2ᵀ` is the loss's tensor product with `T`.
 struct Terms {
@@ -430,6 +455,8 @@ mod tests {
         plan: Vec<f64>,
         loss: f64,
         iterations: usize,
+        /// GWIL's rewards of the second trajectory's points under POT's plan.
+        gwil_rewards: Vec<f64>,
     }
 
     #[derive(Deserialize)]
@@ -499,6 +526,31 @@ mod tests {
             t.as_slice().iter().all(|&x| x >= 0.0),
             "{what}: negative entry"
         );
+    }
+
+    /// GWIL's per-step rewards, from POT's own plans: as the reference code computes them.
+    #[test]
+    fn column_losses_are_gwils_rewards_as_the_reference_computes_them() {
+        for (r, c1, c2) in &recorded() {
+            let t = Matrix::from_vec(r.n, r.m, r.exact.plan.clone()).unwrap();
+            let cols = gw_column_losses(c1, c2, &r.p, &r.q, &t).unwrap();
+            assert_eq!(cols.len(), r.m);
+            for (j, (c, want)) in cols.iter().zip(&r.exact.gwil_rewards).enumerate() {
+                assert!(
+                    (-c - want).abs() < 1e-12,
+                    "{} step {j}: {} vs {want}",
+                    r.name,
+                    -c
+                );
+            }
+            let total: f64 = cols.iter().sum();
+            let loss = gw_loss(c1, c2, &r.p, &r.q, &t).unwrap();
+            assert!(
+                (total - loss).abs() < 1e-12,
+                "{}: {total} vs {loss}",
+                r.name
+            );
+        }
     }
 
     #[test]

@@ -215,6 +215,7 @@ impl<S: Service> Learner<S> {
             Algo::DailGan { expert, .. }
             | Algo::Gail { expert, .. }
             | Algo::DailGanTp { expert, .. }
+            | Algo::Gwil { expert, .. }
                 if cfg.bc.warm_start =>
             {
                 Some(expert.clone())
@@ -989,6 +990,9 @@ impl<S: Service> Learner<S> {
                 "obs_stats": st.obs_stats,
             });
         }
+        if let Algo::Gwil { gwil, .. } = &self.algo {
+            algo_meta = json!({ "gwil": gwil.state() });
+        }
         let bounds = match &self.spec.action_space {
             dail_common::env_spec::ActionSpace::Box { low, high } => Some((&low[..], &high[..])),
             dail_common::env_spec::ActionSpace::Discrete(_) => None,
@@ -1134,6 +1138,11 @@ impl<S: Service> Learner<S> {
             serde_json::from_value(m["normalizer"].clone()).map_err(json("normalizer"))?;
         if rms.mean.len() != self.spec.obs_dim {
             return Err(RestoreError::Shape("normalizer"));
+        }
+        if let Algo::Gwil { gwil, .. } = &mut self.algo {
+            let st = serde_json::from_value(m["algo_state"]["gwil"].clone())
+                .map_err(json("algo_state.gwil"))?;
+            gwil.load_state(st);
         }
         if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &mut self.algo {
             let a = &m["algo_state"];
@@ -1376,6 +1385,7 @@ mod tests {
         b.segments.push(Segment {
             start: 0,
             len: rows,
+            ..Segment::default()
         });
         (trpo, b)
     }

@@ -6,6 +6,7 @@
 //! - [`dail_gan_tp`]: third-person DAIL-GAN's F, behaviour and domain classifiers and reward;
 //! - [`algo`]: which reward each algorithm trains on (env, constant, DAIL-GAN and its
 //!   third-person variant, GAIL) and BC / random;
+//! - [`gwil`]: GWIL's per-step reward from Gromov–Wasserstein couplings of whole episodes;
 //! - [`bc`]: behavioural cloning;
 //! - [`gromov`]: Gromov–Wasserstein couplings (entropic and exact), as POT computes them, on
 //!   [`emd`] (exact optimal transport by the network simplex) and [`dense`] (`f64` matrices);
@@ -25,6 +26,7 @@ pub mod emd;
 pub mod error;
 pub mod gama_pa;
 pub mod gromov;
+pub mod gwil;
 pub mod learner;
 pub mod rollout;
 pub mod run_files;

@@ -4,12 +4,19 @@
 use dail_common::wire::{FragmentHeader, RowLayout};
 
 /// One contiguous run of steps of one env copy (a fragment holds `n_envs` of them).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Segment {
     /// First row in the batch.
     pub start: usize,
     /// Rows.
     pub len: usize,
+    /// The sending actor ([`FragmentHeader::actor_id`]).
+    pub actor: u32,
+    /// The env copy within that actor's fragments.
+    pub env: u32,
+    /// The fragment's per-actor counter ([`FragmentHeader::seq`]): the segments of one
+    /// (actor, env) in `seq` order are that env copy's consecutive steps.
+    pub seq: u64,
 }
 
 /// Rows collected under one policy version.
@@ -98,6 +105,9 @@ impl Batch {
             self.segments.push(Segment {
                 start: self.len(),
                 len: n,
+                actor: h.actor_id,
+                env: e as u32,
+                seq: h.seq,
             });
             for t in 0..n {
                 let r = &rows[(e * n + t) * stride..(e * n + t + 1) * stride];
@@ -145,6 +155,8 @@ mod tests {
             n_steps: n as u32,
             obs_dim: 2,
             act_dim: 1,
+            actor_id: 7,
+            seq: 4,
             ..Default::default()
         };
         let mut b = Batch::new(2, 1);
@@ -152,7 +164,22 @@ mod tests {
         assert_eq!(b.len(), 6);
         assert_eq!(
             b.segments,
-            vec![Segment { start: 0, len: 3 }, Segment { start: 3, len: 3 }]
+            vec![
+                Segment {
+                    start: 0,
+                    len: 3,
+                    actor: 7,
+                    env: 0,
+                    seq: 4
+                },
+                Segment {
+                    start: 3,
+                    len: 3,
+                    actor: 7,
+                    env: 1,
+                    seq: 4
+                }
+            ]
         );
         assert_eq!(b.obs[2 * 4], 11.0);
         assert_eq!(b.episodes, vec![(5.0, 3), (5.0, 3)]);

@@ -398,7 +398,11 @@ mod tests {
             truncated: trunc.to_vec(),
             segments: segs
                 .iter()
-                .map(|&(start, len)| Segment { start, len })
+                .map(|&(start, len)| Segment {
+                    start,
+                    len,
+                    ..Segment::default()
+                })
                 .collect(),
             ..Batch::default()
         }

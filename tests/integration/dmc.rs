@@ -67,18 +67,32 @@ fn every_method_runs_on_a_swing_up_pair_and_the_report_collects_it() {
         committed_demos("dmc-pendulum-random").display()
     );
     let report = dir.join("report");
+    let random_pendulum = committed_demos("dmc-pendulum-random");
     let methods = [
-        ("trpo", "trpo", ""),
-        ("dail-gan", "dail-gan", ""),
-        ("dail-gan-tp", "dail-gan-tp", tp.as_str()),
-        ("gail", "gail", ""),
-        ("bc", "bc", ""),
-        ("const+1", "const-reward", "[const_reward]\nvalue = 1.0\n"),
-        ("const-1", "const-reward", "[const_reward]\nvalue = -1.0\n"),
-        ("random", "random", ""),
-        ("gama-pa", "gama-pa", ""),
+        ("trpo", "trpo", "", &expert),
+        ("dail-gan", "dail-gan", "", &expert),
+        ("dail-gan-tp", "dail-gan-tp", tp.as_str(), &expert),
+        ("gwil", "gwil", "", &expert),
+        // The wrong-expert control: GWIL fed a random pendulum's episodes.
+        ("gwil-wrong-expert", "gwil", "", &random_pendulum),
+        ("gail", "gail", "", &expert),
+        ("bc", "bc", "", &expert),
+        (
+            "const+1",
+            "const-reward",
+            "[const_reward]\nvalue = 1.0\n",
+            &expert,
+        ),
+        (
+            "const-1",
+            "const-reward",
+            "[const_reward]\nvalue = -1.0\n",
+            &expert,
+        ),
+        ("random", "random", "", &expert),
+        ("gama-pa", "gama-pa", "", &expert),
     ];
-    for (label, algo, extra) in methods {
+    for (label, algo, extra, expert) in methods {
         let cfg = write_config(
             &dir,
             &format!(
@@ -113,6 +127,8 @@ fn every_method_runs_on_a_swing_up_pair_and_the_report_collects_it() {
             "trpo",
             "dail-gan",
             "dail-gan-tp",
+            "gwil",
+            "gwil-wrong-expert",
             "gail",
             "bc",
             "const+1",
@@ -134,9 +150,17 @@ fn every_method_runs_on_a_swing_up_pair_and_the_report_collects_it() {
         .find(|l| l.starts_with("| dmc-pendulum-cartpole |"))
         .unwrap_or_else(|| panic!("no dmc-pendulum-cartpole row:\n{md}"));
     let cells: Vec<&str> = row.split('|').map(str::trim).collect();
-    // task, three paper columns (none for this task), then the nine methods: each a figure.
+    // task, three paper columns (none for this task), then every method: each a figure.
     let figures = cells.iter().filter(|c| c.contains(" ± ")).count();
     assert_eq!(figures, methods.len(), "{row}");
+    // The margin table measures GWIL against its own wrong-expert control too, and gives the
+    // control no margin of its own.
+    let head = md
+        .lines()
+        .find(|l| l.starts_with("| task | best control | trpo |"))
+        .unwrap_or_else(|| panic!("no margin table:\n{md}"));
+    assert!(head.contains("| gwil |"), "{head}");
+    assert!(!head.contains("gwil-wrong-expert"), "{head}");
 }
 
 /// `dail demos --random`: the wrong-expert control's episodes are every episode of a

@@ -1,0 +1,136 @@
+//! GWIL hyper-parameters (`[gwil]` in a run config, `--algo gwil`): Gromov–Wasserstein
+//! imitation learning (Fickinger, Cohen, Russell, Amos, *Cross-Domain Imitation Learning via
+//! Optimal Transport*, ICLR 2022). The algorithm that uses them is `dail_learner::gwil`;
+//! `docs/gwil.md` gives the reason for every default. Where the reference code
+//! (`facebookresearch/gwil`, `config/imitate.yaml`) has the same key, the default is its value.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CommonError;
+
+/// Every GWIL hyper-parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GwilConfig {
+    /// The Gromov–Wasserstein solver of each coupling.
+    pub solver: GwSolver,
+    /// Entropic regularisation ε of `solver = "entropic"` (the reference's `sinkhorn_reg`,
+    /// 5e-3), on distance matrices scaled to a maximum of 1.
+    pub epsilon: f64,
+    /// Most outer iterations of a coupling (POT's defaults: 1000 entropic projections; the
+    /// exact solver's 10,000 conditional-gradient steps are used for `solver = "exact"`
+    /// whatever this says, as POT does).
+    pub max_iter: usize,
+    /// Stopping tolerance of the entropic solver (Frobenius change of the coupling, POT's
+    /// `tol`, 1e-9).
+    pub tol: f64,
+    /// Points of a trajectory: the observation alone (`false`) or the observation followed by
+    /// the action (`true`, the reference's `gw_include_actions_expert` and
+    /// `gw_include_actions_agent`). Continuous actions are clipped to the action bounds (what
+    /// the env applies); discrete ones are one-hot.
+    pub include_actions: bool,
+    /// Which episode of the expert-domain demonstrations is the expert trajectory (the
+    /// reference couples every learner episode with one demonstration).
+    pub expert_episode: usize,
+    /// Every `stride`-th step of a trajectory is a point of its distance matrix (1: every
+    /// step, as the reference). A coupling costs O(n²m + nm²) per iteration, so 1000-step
+    /// episodes at stride 1 take seconds each; a row between two points gets the reward of the
+    /// point at or before it, scaled by `points / steps` so that an episode's rewards still sum
+    /// to minus its coupling's GW loss.
+    pub stride: usize,
+    /// How the per-step rewards `−Σ_i (L ⊗ T)_ij T_ij` are standardised before TRPO sees them.
+    pub standardize: GwStandardize,
+    /// The weight of each trajectory point in the coupling (both trajectories alike).
+    pub weights: GwWeights,
+}
+
+/// The weights of a trajectory's points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GwWeights {
+    /// Every point weighs the same (the reference's `ot.unif`). An expert that swings up in
+    /// 50 steps and holds for 950 puts 95 % of its mass on one spot, so the coupling mostly
+    /// asks the learner to keep still (anywhere), see `docs/gwil.md`.
+    Uniform,
+    /// A point weighs its distance to the next point (the last: to the one before), so mass
+    /// follows motion and a trajectory is compared by the path it traces, not by where it
+    /// rests; a trajectory that never moves falls back to uniform weights.
+    ArcLength,
+}
+
+/// The solver of a Gromov–Wasserstein coupling (both as POT 0.9.7 computes them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GwSolver {
+    /// `ot.gromov.entropic_gromov_wasserstein` (projected gradient, each step a Sinkhorn
+    /// problem): the reference's default (`gw_entropic: true`).
+    Entropic,
+    /// `ot.gromov.gromov_wasserstein`: conditional gradient with exact linear programs.
+    Exact,
+}
+
+/// How GWIL's rewards are standardised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GwStandardize {
+    /// The raw rewards (the reference's default: `gw_normalize: false`).
+    None,
+    /// `(r − mean) / (1e-5 + std)` over every reward computed so far in the run (the
+    /// reference's `gw_normalize`, over its replay buffer).
+    All,
+    /// `(r − mean) / (1e-5 + std)` over the update's batch (the reference's
+    /// `gw_normalize_batch`, over its sampled minibatch; here the on-policy batch).
+    Batch,
+}
+
+impl Default for GwilConfig {
+    fn default() -> Self {
+        Self {
+            solver: GwSolver::Entropic,
+            epsilon: 5e-3,
+            max_iter: 1000,
+            tol: 1e-9,
+            include_actions: true,
+            expert_episode: 0,
+            stride: 1,
+            standardize: GwStandardize::Batch,
+            weights: GwWeights::Uniform,
+        }
+    }
+}
+
+impl GwilConfig {
+    /// The dm_control swing-up defaults: every 5th of 1000 steps (200 points a trajectory, a
+    /// coupling in about 0.1 s instead of 7 s); see `docs/gwil.md`.
+    pub fn dmc() -> Self {
+        Self {
+            stride: 5,
+            ..Self::default()
+        }
+    }
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), CommonError> {
+        let bad = |msg: String| {
+            Err(CommonError::Config {
+                origin: "config".into(),
+                msg: format!("`gwil.{msg}"),
+            })
+        };
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
+            return bad(format!(
+                "epsilon` must be positive and finite, got {}",
+                self.epsilon
+            ));
+        }
+        if !(self.tol.is_finite() && self.tol >= 0.0) {
+            return bad(format!("tol` must be >= 0 and finite, got {}", self.tol));
+        }
+        for (name, v) in [("max_iter", self.max_iter), ("stride", self.stride)] {
+            if v == 0 {
+                return bad(format!("{name}` must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+}
