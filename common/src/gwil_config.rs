@@ -93,18 +93,23 @@ impl Default for GwilConfig {
             include_actions: true,
             expert_episode: 0,
             stride: 1,
-            standardize: GwStandardize::Batch,
+            standardize: GwStandardize::None,
             weights: GwWeights::Uniform,
         }
     }
 }
 
 impl GwilConfig {
-    /// The dm_control swing-up defaults: every 5th of 1000 steps (200 points a trajectory, a
-    /// coupling in about 0.1 s instead of 7 s); see `docs/gwil.md`.
+    /// The dm_control swing-up defaults, chosen on seeds 100–104 of `dmc-pendulum-cartpole`
+    /// (`docs/gwil.md`): every 5th of 1000 steps (200 points a trajectory: a coupling in
+    /// milliseconds instead of seconds), the exact solver (5× cheaper than the entropic one at
+    /// that size, and a lower loss), states only (with actions the learner matched the expert's
+    /// action pattern and left the pole down).
     pub fn dmc() -> Self {
         Self {
             stride: 5,
+            solver: GwSolver::Exact,
+            include_actions: false,
             ..Self::default()
         }
     }
