@@ -72,6 +72,10 @@ pub struct GwilState {
 /// The points kept of an env copy's episode that goes on into the next batch.
 #[derive(Debug, Clone)]
 struct Carry {
+    /// `episode_step` of the first row seen (0 unless the episode's start was missed).
+    first_step: u32,
+    /// Whether the episode's first step was seen.
+    from_start: bool,
     /// `episode_step` of the last row seen.
     last_step: u32,
     /// The points so far.
@@ -86,6 +90,8 @@ struct Piece {
     rows: Vec<usize>,
     /// Points of the same episode from earlier batches.
     prefix: Vec<Vec<f64>>,
+    /// `episode_step` of the first known row (carried or in this batch).
+    first_step: u32,
     /// Whether the episode's first step is known (in this batch or carried).
     from_start: bool,
     /// Whether the episode ends inside this batch.
@@ -213,6 +219,8 @@ impl Gwil {
                 carry.insert(
                     p.key,
                     Carry {
+                        first_step: p.first_step,
+                        from_start: p.from_start,
                         last_step: batch.episode_step[last],
                         points: c.points,
                     },
@@ -269,7 +277,8 @@ impl Gwil {
                         key,
                         rows: Vec::new(),
                         prefix: carried.map(|c| c.points.clone()).unwrap_or_default(),
-                        from_start: step == 0 || carried.is_some(),
+                        first_step: carried.map_or(step, |c| c.first_step),
+                        from_start: carried.map_or(step == 0, |c| c.from_start),
                         ended: false,
                     });
                 }
@@ -348,13 +357,8 @@ impl Gwil {
             }
         };
         // Steps known of the episode: the carried ones, then this piece's.
-        let first = batch.episode_step[p.rows[0]] as usize;
         let last = batch.episode_step[*p.rows.last().expect("a piece has rows")] as usize;
-        let steps = if p.prefix.is_empty() {
-            last - first + 1
-        } else {
-            last + 1
-        };
+        let steps = last - p.first_step as usize + 1;
         let scale = m as f64 / steps as f64;
         Coupled {
             rewards: owner.iter().map(|&j| -cols[j] * scale).collect(),
@@ -660,10 +664,14 @@ mod tests {
                 all[20 + t]
             );
         }
-        // A piece whose start was never seen is coupled as it is, and counted.
+        // A piece whose start was never seen is coupled as it is, and counted, also when it
+        // goes on into the next batch; its rewards still sum to minus its coupling's loss.
         let mut fresh = gwil(raw(), len);
-        let (_, m) = fresh.rewards(&batch(20, 10, 20, true, |t| obs(t + 20)));
+        let (_, m) = fresh.rewards(&batch(10, 10, 20, false, |t| obs(t + 20)));
         assert_eq!(m["gwil/pieces_without_start"], 1);
+        let (r, m) = fresh.rewards(&batch(10, 10, 30, true, |t| obs(t + 30)));
+        assert_eq!(m["gwil/pieces_without_start"], 1);
+        assert_eq!(r.len(), 10);
     }
 
     /// Striding keeps an episode's total (minus the GW loss of its points) and gives every
