@@ -18,7 +18,8 @@ The problems are fixed by the seed, so a rerun with the pinned versions writes t
   ``tol=1e-9``) for epsilon in {5e-3, 1e-2, 1e-1}, all with ``loss_fun='square_loss'`` and
   ``log=True`` (the loss is ``log['gw_dist']``); with the exact coupling, GWIL's per-step
   rewards ``-(tensor_product(init_matrix(...), T) * T).sum(axis=0)`` as the GWIL reference
-  code computes them.
+  code computes them; and ``ot.gromov.fused_gromov_wasserstein`` (defaults, exact line search)
+  with a random feature cost matrix for alpha in {0.1, 0.5, 0.9}.
 * emd.json: ``ot.emd`` on random cost matrices (distinct costs, so that the optimal plan is
   unique), one with zero weights, and one with few distinct integer costs (``"ties": true``:
   many optimal plans, to check that the network simplex breaks ties as POT's does), and one
@@ -42,6 +43,7 @@ import scipy
 
 OUT = Path(__file__).resolve().parent.parent / "learner" / "tests" / "data" / "gw"
 EPSILONS = [5e-3, 1e-2, 1e-1]
+FUSED_ALPHAS = [0.1, 0.5, 0.9]
 
 
 def distances(x: np.ndarray) -> np.ndarray:
@@ -94,6 +96,7 @@ def gw_problems(rng: np.random.Generator) -> list[dict]:
     problems.append(dict(name="asym5x8-nonunif", c1=c1, c2=c2, p=weights(rng, n, False),
                          q=weights(rng, m, False)))
     out = []
+    feature_rng = np.random.default_rng(29)
     for pr in problems:
         c1, c2, p, q = pr["c1"], pr["c2"], pr["p"], pr["q"]
         (t, log), warn = caught(lambda: ot.gromov.gromov_wasserstein(
@@ -112,8 +115,18 @@ def gw_problems(rng: np.random.Generator) -> list[dict]:
             entropic.append(dict(epsilon=eps, max_iter=1000, tol=1e-9, plan=flat(t),
                                  loss=float(log["gw_dist"]), checks=len(log["err"]),
                                  warnings=warn))
+        # Fused GW with a feature cost between the two sides, from a stream of its own (so
+        # that every other recorded problem stays as it was).
+        feat = feature_rng.uniform(0, 1, (len(p), len(q)))
+        fused = []
+        for alpha in FUSED_ALPHAS:
+            (t, log), warn = caught(lambda: ot.gromov.fused_gromov_wasserstein(
+                feat, c1, c2, p, q, loss_fun="square_loss", alpha=alpha, log=True))
+            fused.append(dict(alpha=alpha, plan=flat(t), loss=float(log["fgw_dist"]),
+                              iterations=len(log["loss"]) - 1, warnings=warn))
         out.append(dict(name=pr["name"], n=len(p), m=len(q), c1=flat(c1), c2=flat(c2),
-                        p=flat(p), q=flat(q), exact=exact, entropic=entropic))
+                        p=flat(p), q=flat(q), exact=exact, entropic=entropic,
+                        features=flat(feat), fused=fused))
     return out
 
 

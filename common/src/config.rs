@@ -707,6 +707,13 @@ impl Config {
                 c.adroit_defaults(env);
             }
         }
+        // The pole angle, the one quantity both swing-ups observe alike: the pendulum's
+        // `orientation` (cos, sin) and the cart-pole's pole cos and sin (`position[1..3]`). Only
+        // fused GW (`[gwil] fused_alpha` below 1) reads it.
+        if name == "dmc-pendulum-cartpole" {
+            c.gwil.fused_expert_coords = vec![0, 1];
+            c.gwil.fused_learner_coords = vec![1, 2];
+        }
         Ok(c)
     }
 

@@ -42,6 +42,20 @@ pub struct GwilConfig {
     pub standardize: GwStandardize,
     /// The weight of each trajectory point in the coupling (both trajectories alike).
     pub weights: GwWeights,
+    /// Fused GW (Vayer et al., ICML 2019; not in the GWIL paper): the share α of the GW term
+    /// in `(1 − α)·⟨M, T⟩ + α·GW(T)`, where `M` compares the observation coordinates named by
+    /// `fused_expert_coords` and `fused_learner_coords` across the domains. 1: plain GWIL.
+    /// Below 1 it needs `solver = "exact"` and both coordinate lists. The lists are a
+    /// user-given partial correspondence (the same physical quantity in both domains), so a
+    /// result with it is not pure cross-domain imitation; say so beside it.
+    pub fused_alpha: f64,
+    /// Fused GW: observation indices of the expert domain, paired in order with
+    /// `fused_learner_coords` (e.g. `[0, 1]`, the pendulum's cos and sin).
+    pub fused_expert_coords: Vec<usize>,
+    /// Fused GW: observation indices of the learner domain (e.g. `[1, 2]`, the cart-pole's
+    /// pole cos and sin). `M_ij` is the squared Euclidean distance between expert point `i`'s
+    /// and learner point `j`'s selected coordinates, scaled to a maximum of 1.
+    pub fused_learner_coords: Vec<usize>,
 }
 
 /// The weights of a trajectory's points.
@@ -95,6 +109,9 @@ impl Default for GwilConfig {
             stride: 1,
             standardize: GwStandardize::None,
             weights: GwWeights::Uniform,
+            fused_alpha: 1.0,
+            fused_expert_coords: Vec::new(),
+            fused_learner_coords: Vec::new(),
         }
     }
 }
@@ -131,11 +148,71 @@ impl GwilConfig {
         if !(self.tol.is_finite() && self.tol >= 0.0) {
             return bad(format!("tol` must be >= 0 and finite, got {}", self.tol));
         }
+        if !(0.0..=1.0).contains(&self.fused_alpha) {
+            return bad(format!(
+                "fused_alpha` must lie in [0, 1], got {}",
+                self.fused_alpha
+            ));
+        }
+        if self.fused_alpha < 1.0 {
+            if self.solver != GwSolver::Exact {
+                return bad("fused_alpha` below 1 needs `solver = \"exact\"`".into());
+            }
+            if self.fused_expert_coords.is_empty()
+                || self.fused_expert_coords.len() != self.fused_learner_coords.len()
+            {
+                return bad(format!(
+                    "fused_expert_coords` and `fused_learner_coords` must be non-empty and of \
+                     one length for fused GW, got {:?} and {:?}",
+                    self.fused_expert_coords, self.fused_learner_coords
+                ));
+            }
+        }
         for (name, v) in [("max_iter", self.max_iter), ("stride", self.stride)] {
             if v == 0 {
                 return bad(format!("{name}` must be at least 1"));
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    /// Fused GW is refused without the exact solver or with unpaired coordinates; the
+    /// `dmc-pendulum-cartpole` task pairs the pole angle by default.
+    #[test]
+    fn fused_gw_needs_the_exact_solver_and_paired_coordinates() {
+        let c = Config::for_task_algo("dmc-pendulum-cartpole", "gwil").unwrap();
+        assert_eq!(c.gwil.fused_expert_coords, vec![0, 1]);
+        assert_eq!(c.gwil.fused_learner_coords, vec![1, 2]);
+        assert_eq!(c.gwil.fused_alpha, 1.0, "plain GWIL unless asked");
+        let ok = GwilConfig {
+            fused_alpha: 0.5,
+            ..c.gwil.clone()
+        };
+        assert!(ok.validate().is_ok());
+        let entropic = GwilConfig {
+            solver: GwSolver::Entropic,
+            ..ok.clone()
+        };
+        assert!(entropic
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("exact"));
+        let unpaired = GwilConfig {
+            fused_learner_coords: vec![1],
+            ..ok.clone()
+        };
+        assert!(unpaired.validate().is_err());
+        let out = GwilConfig {
+            fused_alpha: 1.5,
+            ..ok
+        };
+        assert!(out.validate().is_err());
     }
 }

@@ -41,8 +41,15 @@ const COOP_WARM: &str = "[bc]\nwarm_start = true\n[run]\ntotal_env_steps = 20000
 /// uniform-random policy's episodes (`demos/<env>-random.npz`).
 const WRONG: &str = "[demos]\nwrong_expert = true\n";
 
+/// GWIL with fused GW on the task's shared coordinates (`dmc-pendulum-cartpole`: the pole
+/// angle), half GW, half feature cost: a user-given partial correspondence, not pure
+/// cross-domain imitation.
+const FUSED: &str = "[gwil]\nfused_alpha = 0.5\n";
+/// Its wrong-expert control.
+const FUSED_WRONG: &str = "[gwil]\nfused_alpha = 0.5\n[demos]\nwrong_expert = true\n";
+
 /// The methods of the report, in column order.
-pub const METHODS: [Method; 20] = [
+pub const METHODS: [Method; 22] = [
     Method {
         label: "trpo",
         algo: "trpo",
@@ -83,6 +90,12 @@ pub const METHODS: [Method; 20] = [
         label: "gwil",
         algo: "gwil",
         toml: "",
+        same_env_only: false,
+    },
+    Method {
+        label: "gwil-fused",
+        algo: "gwil",
+        toml: FUSED,
         same_env_only: false,
     },
     Method {
@@ -137,6 +150,12 @@ pub const METHODS: [Method; 20] = [
         label: "gwil-wrong-expert",
         algo: "gwil",
         toml: WRONG,
+        same_env_only: false,
+    },
+    Method {
+        label: "gwil-fused-wrong-expert",
+        algo: "gwil",
+        toml: FUSED_WRONG,
         same_env_only: false,
     },
     Method {

@@ -224,6 +224,9 @@ pub enum TransportError {
     /// An entropic regularisation that is not a positive number.
     #[error("epsilon = {0} is not positive")]
     BadEpsilon(f64),
+    /// A fused GW trade-off outside [0, 1].
+    #[error("alpha = {0} is not in [0, 1]")]
+    BadAlpha(f64),
     /// The network simplex found the problem infeasible or unbounded (round-off on valid
     /// input; POT returns a zero plan then, with a warning).
     #[error("network simplex: problem {0}")]

@@ -10,6 +10,8 @@
 //! - [`gromov_wasserstein`]: `ot.gromov.gromov_wasserstein`, conditional gradient (`ot.optim.cg`)
 //!   whose linearised problems are solved exactly ([`crate::emd`]) with POT's exact line search
 //!   (`solve_gromov_linesearch`) and its stopping rule on the loss change;
+//! - [`fused_gromov_wasserstein`]: `ot.gromov.fused_gromov_wasserstein`, the same solver with a
+//!   linear feature cost between the two sides (Vayer et al., ICML 2019);
 //! - [`gw_loss`]: the loss of a given coupling.
 //!
 //! Both follow POT's order of operations (`init_matrix`, `tensor_product`, `gwggrad`, the
@@ -128,29 +130,93 @@ pub fn gromov_wasserstein(
     tol_abs: f64,
 ) -> Result<GwSolution, TransportError> {
     check(c1, c2, p, q)?;
+    conditional_gradient(c1, c2, p, q, None, 1.0, max_iter, tol_rel, tol_abs)
+}
+
+/// The fused Gromov–Wasserstein coupling (Vayer et al., ICML 2019) of `(c1, p)` and `(c2, q)`
+/// with the feature cost `m` (`n × m`) and trade-off `alpha` ∈ [0, 1]: the plan that minimises
+/// `(1 − α)·⟨M, T⟩ + α·GW(T)`, as `ot.gromov.fused_gromov_wasserstein` (square loss, exact line
+/// search) computes it; the loss is POT's `log['fgw_dist']`. Defaults and the gradient update
+/// as [`gromov_wasserstein`].
+///
+/// # Errors
+/// As [`gromov_wasserstein`]; also when `m` is not `n × m` or has a non-finite entry, or
+/// `alpha` lies outside [0, 1].
+#[allow(clippy::too_many_arguments)]
+pub fn fused_gromov_wasserstein(
+    m: &Matrix,
+    c1: &Matrix,
+    c2: &Matrix,
+    p: &[f64],
+    q: &[f64],
+    alpha: f64,
+    max_iter: usize,
+    tol_rel: f64,
+    tol_abs: f64,
+) -> Result<GwSolution, TransportError> {
+    check(c1, c2, p, q)?;
+    if m.rows() != p.len() || m.cols() != q.len() {
+        return Err(TransportError::PlanShape {
+            rows: m.rows(),
+            cols: m.cols(),
+            expected_rows: p.len(),
+            expected_cols: q.len(),
+        });
+    }
+    if m.as_slice().iter().any(|x| !x.is_finite()) {
+        return Err(TransportError::NonFinite("M"));
+    }
+    if !(0.0..=1.0).contains(&alpha) {
+        return Err(TransportError::BadAlpha(alpha));
+    }
+    // POT passes `(1 − α) M` as the linear cost and `α` as the weight of the GW term.
+    let lin = m.map(|x| (1.0 - alpha) * x);
+    conditional_gradient(c1, c2, p, q, Some(&lin), alpha, max_iter, tol_rel, tol_abs)
+}
+
+/// `ot.optim.cg` on `⟨M, G⟩ + reg · GW(G)` with `solve_gromov_linesearch` (POT's
+/// `gromov_wasserstein` is `M = 0`, `reg = 1`; `fused_gromov_wasserstein` is `(1 − α) M`, `α`).
+#[allow(clippy::too_many_arguments)]
+fn conditional_gradient(
+    c1: &Matrix,
+    c2: &Matrix,
+    p: &[f64],
+    q: &[f64],
+    lin: Option<&Matrix>,
+    reg: f64,
+    max_iter: usize,
+    tol_rel: f64,
+    tol_abs: f64,
+) -> Result<GwSolution, TransportError> {
     let obj = Objective::new(c1, c2, p, q);
     let terms = &obj.terms;
     let mut g = Matrix::outer(p, q);
-    let mut cost_g = terms.loss(&g);
-    let mut mi = obj.grad(&g);
+    let lin_dot = |x: &Matrix| lin.map_or(0.0, |m| m.zip_sum(x, |a, b| a * b));
+    let mut cost_g = lin_dot(&g) + reg * terms.loss(&g);
+    let mut df = obj.grad(&g);
     let mut it = 0;
     loop {
         it += 1;
         let old_cost = cost_g;
-        // The linearised problem, `mi` = df(G) (POT's `M + reg1 * df_G` is `0.0 + 1.0 * df_G`).
+        // The linearised problem, `Mi = M + reg · df(G)`.
+        let mi = match lin {
+            Some(m) => m.zip_map(&df, |a, d| a + reg * d),
+            None => df.map(|d| 0.0 + reg * d),
+        };
         let gc = emd(p, q, &mi, POT_EMD_MAX_ITER)?;
         if gc.status == EmdStatus::MaxIterReached {
             tracing::warn!("Gromov-Wasserstein step {it}: EMD reached {POT_EMD_MAX_ITER} pivots before optimality");
         }
         let delta = gc.plan.zip_map(&g, |a, b| a - b);
-        // solve_gromov_linesearch(G, deltaG, cost_G, hC1, hC2, M=0.0, reg=1.0).
+        // solve_gromov_linesearch(G, deltaG, cost_G, hC1, hC2, M, reg).
         let dot = matmul(&matmul(&terms.h1, &delta, false), &terms.h2, true);
-        let a = -dot.zip_sum(&delta, |x, y| x * y);
+        let a = -reg * dot.zip_sum(&delta, |x, y| x * y);
         let b = if obj.symmetric {
-            0.0 - 2.0 * dot.zip_sum(&g, |x, y| x * y)
+            lin_dot(&delta) - 2.0 * reg * dot.zip_sum(&g, |x, y| x * y)
         } else {
             let dot_g = matmul(&matmul(&terms.h1, &g, false), &terms.h2, true);
-            0.0 - (dot.zip_sum(&g, |x, y| x * y) + dot_g.zip_sum(&delta, |x, y| x * y))
+            lin_dot(&delta)
+                - reg * (dot.zip_sum(&g, |x, y| x * y) + dot_g.zip_sum(&delta, |x, y| x * y))
         };
         let alpha = solve_1d_linesearch_quad(a, b);
         cost_g = cost_g + a * (alpha * alpha) + b * alpha;
@@ -158,8 +224,8 @@ pub fn gromov_wasserstein(
         // df(G + α ΔG) = df(G) − 2α hC1 ΔG hC2ᵀ: POT recomputes it from G; updating it saves
         // two of the four big products a step (same value up to round-off). The asymmetric
         // gradient also has the transposes' terms, so it is recomputed, as in POT.
-        mi = if obj.symmetric {
-            mi.zip_map(&dot, |m, d| m - 2.0 * alpha * d)
+        df = if obj.symmetric {
+            df.zip_map(&dot, |m, d| m - 2.0 * alpha * d)
         } else {
             obj.grad(&g)
         };
@@ -470,6 +536,14 @@ mod tests {
         warnings: Vec<String>,
     }
 
+    #[derive(Deserialize)]
+    struct Fused {
+        alpha: f64,
+        plan: Vec<f64>,
+        loss: f64,
+        iterations: usize,
+    }
+
     /// One problem recorded by `scripts/gw_reference.py`, with POT's couplings.
     #[derive(Deserialize)]
     struct Recorded {
@@ -482,6 +556,9 @@ mod tests {
         q: Vec<f64>,
         exact: Exact,
         entropic: Vec<Entropic>,
+        /// The feature cost of the fused problems, `n × m`.
+        features: Vec<f64>,
+        fused: Vec<Fused>,
     }
 
     #[derive(Deserialize)]
@@ -526,6 +603,50 @@ mod tests {
             t.as_slice().iter().all(|&x| x >= 0.0),
             "{what}: negative entry"
         );
+    }
+
+    #[test]
+    fn fused_solver_agrees_with_pot_on_the_recorded_problems() {
+        let mut worst = 0.0f64;
+        for (r, c1, c2) in &recorded() {
+            let m = Matrix::from_vec(r.n, r.m, r.features.clone()).unwrap();
+            assert_eq!(r.fused.len(), 3);
+            for f in &r.fused {
+                let s = fused_gromov_wasserstein(
+                    &m,
+                    c1,
+                    c2,
+                    &r.p,
+                    &r.q,
+                    f.alpha,
+                    POT_EXACT_MAX_ITER,
+                    POT_EXACT_TOL,
+                    POT_EXACT_TOL,
+                )
+                .unwrap();
+                let dev = max_deviation(&s.plan, &f.plan);
+                let dl = (s.loss - f.loss).abs();
+                assert!(
+                    dev < 1e-6 && dl < 1e-6,
+                    "{} alpha {}: plan off by {dev}, loss by {dl}",
+                    r.name,
+                    f.alpha
+                );
+                assert_eq!(s.iterations, f.iterations, "{} alpha {}", r.name, f.alpha);
+                assert_marginals(&s.plan, &r.p, &r.q, 1e-12, &r.name);
+                worst = worst.max(dev).max(dl);
+            }
+        }
+        eprintln!("fused GW: worst deviation from POT {worst:e}");
+        // α = 1 is plain GW; α outside [0, 1] and a misshapen feature cost are refused.
+        let (r, c1, c2) = &recorded()[0];
+        let m = Matrix::zeros(r.n, r.m);
+        let s = fused_gromov_wasserstein(&m, c1, c2, &r.p, &r.q, 1.0, 10_000, 1e-9, 1e-9).unwrap();
+        let plain = gromov_wasserstein(c1, c2, &r.p, &r.q, 10_000, 1e-9, 1e-9).unwrap();
+        assert!(max_deviation(&s.plan, plain.plan.as_slice()) < 1e-15);
+        assert!(fused_gromov_wasserstein(&m, c1, c2, &r.p, &r.q, 1.5, 10, 1e-9, 1e-9).is_err());
+        let bad = Matrix::zeros(r.n + 1, r.m);
+        assert!(fused_gromov_wasserstein(&bad, c1, c2, &r.p, &r.q, 0.5, 10, 1e-9, 1e-9).is_err());
     }
 
     /// GWIL's per-step rewards, from POT's own plans: as the reference code computes them.

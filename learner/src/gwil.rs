@@ -52,8 +52,8 @@ use crate::dail_gan::{ActionKind, DomainDims};
 use crate::dense::Matrix;
 use crate::error::LearnerError;
 use crate::gromov::{
-    entropic_gromov_wasserstein, gromov_wasserstein, gw_column_losses, POT_EXACT_MAX_ITER,
-    POT_EXACT_TOL,
+    entropic_gromov_wasserstein, fused_gromov_wasserstein, gromov_wasserstein, gw_column_losses,
+    POT_EXACT_MAX_ITER, POT_EXACT_TOL,
 };
 use crate::rollout::Batch;
 
@@ -118,6 +118,8 @@ pub struct Gwil {
     expert_distances: Matrix,
     /// Its points' weights.
     expert_weights: Vec<f64>,
+    /// Its points' coordinates shared with the learner domain (fused GW only).
+    expert_shared: Vec<Vec<f64>>,
     /// Its number of points.
     expert_points: usize,
     carry: BTreeMap<(u32, u32), Carry>,
@@ -158,6 +160,18 @@ impl Gwil {
                 )
             })
             .collect();
+        let lod = learner_dims.obs_dim;
+        for (list, dim, which) in [
+            (&cfg.fused_expert_coords, od, "fused_expert_coords"),
+            (&cfg.fused_learner_coords, lod, "fused_learner_coords"),
+        ] {
+            if let Some(&bad) = list.iter().find(|&&k| k >= dim) {
+                return Err(LearnerError::GwilExpert(format!(
+                    "`gwil.{which}` names observation index {bad}, but that domain's \
+                     observations have {dim} coordinates"
+                )));
+            }
+        }
         if points.len() < 2 {
             return Err(LearnerError::GwilExpert(format!(
                 "the expert trajectory (episode {} of the demonstrations, {len} steps) has {} \
@@ -170,6 +184,10 @@ impl Gwil {
         Ok(Self {
             expert_points: points.len(),
             expert_weights: weights(&points, cfg.weights),
+            expert_shared: points
+                .iter()
+                .map(|x| cfg.fused_expert_coords.iter().map(|&k| x[k]).collect())
+                .collect(),
             expert_distances: scaled_distances(&points),
             cfg,
             learner: learner_dims,
@@ -325,8 +343,20 @@ impl Gwil {
         let m = points.len();
         let c2 = scaled_distances(&points);
         let (pw, qw) = (&self.expert_weights, &weights(&points, self.cfg.weights));
-        let solved = match self.cfg.solver {
-            GwSolver::Entropic => entropic_gromov_wasserstein(
+        let fused = (self.cfg.fused_alpha < 1.0).then(|| self.feature_cost(&points));
+        let solved = match (self.cfg.solver, &fused) {
+            (GwSolver::Exact, Some(fm)) => fused_gromov_wasserstein(
+                fm,
+                &self.expert_distances,
+                &c2,
+                pw,
+                qw,
+                self.cfg.fused_alpha,
+                POT_EXACT_MAX_ITER,
+                POT_EXACT_TOL,
+                POT_EXACT_TOL,
+            ),
+            (GwSolver::Entropic, _) => entropic_gromov_wasserstein(
                 &self.expert_distances,
                 &c2,
                 pw,
@@ -335,7 +365,7 @@ impl Gwil {
                 self.cfg.max_iter,
                 self.cfg.tol,
             ),
-            GwSolver::Exact => gromov_wasserstein(
+            (GwSolver::Exact, None) => gromov_wasserstein(
                 &self.expert_distances,
                 &c2,
                 pw,
@@ -346,7 +376,17 @@ impl Gwil {
             ),
         };
         let (cols, loss, iterations) = match solved.and_then(|s| {
-            let cols = gw_column_losses(&self.expert_distances, &c2, pw, qw, &s.plan)?;
+            let mut cols = gw_column_losses(&self.expert_distances, &c2, pw, qw, &s.plan)?;
+            if let Some(fm) = &fused {
+                // The fused loss's share of column j: α·(GW share) + (1 − α)·Σ_i M_ij T_ij.
+                let a = self.cfg.fused_alpha;
+                for (j, c) in cols.iter_mut().enumerate() {
+                    let lin: f64 = (0..fm.rows())
+                        .map(|i| fm.get(i, j) * s.plan.get(i, j))
+                        .sum();
+                    *c = a * *c + (1.0 - a) * lin;
+                }
+            }
             Ok((cols, s.loss, s.iterations))
         }) {
             Ok(x) => x,
@@ -366,6 +406,24 @@ impl Gwil {
             loss,
             iterations,
         }
+    }
+
+    /// Fused GW's feature cost: squared Euclidean distances between the expert's and the
+    /// learner's shared coordinates, scaled to a maximum of 1 (left as is when all are 0).
+    fn feature_cost(&self, points: &[Vec<f64>]) -> Matrix {
+        let lc = &self.cfg.fused_learner_coords;
+        let mut m = Matrix::from_fn(self.expert_points, points.len(), |i, j| {
+            self.expert_shared[i]
+                .iter()
+                .zip(lc)
+                .map(|(e, &k)| (e - points[j][k]) * (e - points[j][k]))
+                .sum::<f64>()
+        });
+        let max = m.as_slice().iter().copied().fold(0.0, f64::max);
+        if max > 0.0 {
+            m = m.map(|x| x / max);
+        }
+        m
     }
 
     /// `standardize` applied to the batch's raw rewards.
@@ -757,6 +815,51 @@ mod tests {
             }),
         );
         assert!(same > other, "{same} vs {other}");
+    }
+
+    /// Fused GW: with the first two coordinates shared, a trajectory whose shared coordinates
+    /// follow the expert's earns more than a mirror image of it, which plain GW cannot tell
+    /// apart; the rewards still sum to minus the coupling's (fused) loss.
+    #[test]
+    fn a_shared_coordinate_breaks_the_mirror_ambiguity() {
+        let len = 30;
+        let base = GwilConfig {
+            include_actions: false,
+            ..raw()
+        };
+        let fused = GwilConfig {
+            fused_alpha: 0.5,
+            fused_expert_coords: vec![0, 1],
+            fused_learner_coords: vec![0, 1],
+            ..base.clone()
+        };
+        let same = |t: usize| swing(t).to_vec();
+        let mirror = |t: usize| {
+            let v = swing(t);
+            vec![v[0], -v[1], -v[2]]
+        };
+        let total = |cfg: &GwilConfig, f: &dyn Fn(usize) -> Vec<f32>| {
+            let mut g = gwil(cfg.clone(), len);
+            let (r, m) = g.rewards(&batch(len, len, 0, true, f));
+            let sum = r.iter().map(|&x| f64::from(x)).sum::<f64>();
+            (sum, m["gwil/gw_loss"].as_f64().unwrap())
+        };
+        let (plain_same, _) = total(&base, &same);
+        let (plain_mirror, _) = total(&base, &mirror);
+        assert!((plain_same - plain_mirror).abs() < 1e-6);
+        let (fused_same, loss) = total(&fused, &same);
+        let (fused_mirror, _) = total(&fused, &mirror);
+        assert!(
+            fused_same > fused_mirror + 1e-3,
+            "{fused_same} vs {fused_mirror}"
+        );
+        assert!((fused_same + loss).abs() < 1e-5, "{fused_same} vs {loss}");
+        // A coordinate the learner domain does not have is refused.
+        let bad = GwilConfig {
+            fused_learner_coords: vec![0, 7],
+            ..fused
+        };
+        assert!(Gwil::new(bad, &expert(len), dims(3, 1), dims(3, 1)).is_err());
     }
 
     #[test]

@@ -73,6 +73,8 @@ fn every_method_runs_on_a_swing_up_pair_and_the_report_collects_it() {
         ("dail-gan", "dail-gan", "", &expert),
         ("dail-gan-tp", "dail-gan-tp", tp.as_str(), &expert),
         ("gwil", "gwil", "", &expert),
+        // Fused GW on the task's shared coordinates (the pole angle, a task default).
+        ("gwil-fused", "gwil", "[gwil]\nfused_alpha = 0.5\n", &expert),
         // The wrong-expert control: GWIL fed a random pendulum's episodes.
         ("gwil-wrong-expert", "gwil", "", &random_pendulum),
         ("gail", "gail", "", &expert),
@@ -128,6 +130,7 @@ fn every_method_runs_on_a_swing_up_pair_and_the_report_collects_it() {
             "dail-gan",
             "dail-gan-tp",
             "gwil",
+            "gwil-fused",
             "gwil-wrong-expert",
             "gail",
             "bc",
