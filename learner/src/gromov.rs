@@ -259,6 +259,18 @@ pub fn gw_loss(
     q: &[f64],
     t: &Matrix,
 ) -> Result<f64, TransportError> {
+    check_plan(c1, c2, p, q, t)?;
+    Ok(Terms::new(c1, c2, p, q).loss(t))
+}
+
+/// [`check`], and that `t` is `n × m`.
+fn check_plan(
+    c1: &Matrix,
+    c2: &Matrix,
+    p: &[f64],
+    q: &[f64],
+    t: &Matrix,
+) -> Result<(), TransportError> {
     check(c1, c2, p, q)?;
     if t.rows() != p.len() || t.cols() != q.len() {
         return Err(TransportError::PlanShape {
@@ -268,7 +280,7 @@ pub fn gw_loss(
             expected_cols: q.len(),
         });
     }
-    Ok(Terms::new(c1, c2, p, q).loss(t))
+    Ok(())
 }
 
 /// The GW loss of the coupling `t` split by the columns of `t`: entry `j` is
@@ -285,7 +297,7 @@ pub fn gw_column_losses(
     q: &[f64],
     t: &Matrix,
 ) -> Result<Vec<f64>, TransportError> {
-    gw_loss(c1, c2, p, q, t)?;
+    check_plan(c1, c2, p, q, t)?;
     let tens = Terms::new(c1, c2, p, q).tensor(t);
     let mut out = vec![0.0; t.cols()];
     for i in 0..t.rows() {

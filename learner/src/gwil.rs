@@ -488,17 +488,10 @@ fn weights(points: &[Vec<f64>], kind: GwWeights) -> Vec<f64> {
     if kind == GwWeights::Uniform || n < 2 {
         return uniform;
     }
-    let dist = |a: &[f64], b: &[f64]| {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y) * (x - y))
-            .sum::<f64>()
-            .sqrt()
-    };
     let mut w: Vec<f64> = (0..n)
         .map(|i| {
             let j = if i + 1 < n { i + 1 } else { i - 1 };
-            dist(&points[i], &points[j])
+            euclidean(&points[i], &points[j])
         })
         .collect();
     let total: f64 = w.iter().sum();
@@ -512,18 +505,20 @@ fn weights(points: &[Vec<f64>], kind: GwWeights) -> Vec<f64> {
     w
 }
 
+/// The Euclidean distance of two points.
+fn euclidean(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// The Euclidean distance matrix of `points` (scipy's `cdist`), divided by its maximum (left
 /// as is when every distance is 0).
 fn scaled_distances(points: &[Vec<f64>]) -> Matrix {
     let n = points.len();
-    let mut d = Matrix::from_fn(n, n, |i, j| {
-        points[i]
-            .iter()
-            .zip(&points[j])
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt()
-    });
+    let mut d = Matrix::from_fn(n, n, |i, j| euclidean(&points[i], &points[j]));
     let max = d.as_slice().iter().copied().fold(0.0, f64::max);
     if max > 0.0 {
         d = d.map(|x| x / max);
