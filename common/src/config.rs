@@ -309,6 +309,12 @@ pub struct TrpoConfig {
     pub vf_minibatch: usize,
     /// Fraction of the batch used for Fisher-vector products (1.0: all; CleanRL/SB3 `sub_sampling_factor`).
     pub fvp_subsample: f64,
+    /// Publish the new policy as soon as its step is done and fit the value net on another
+    /// thread while the actors collect the next batch; the next update waits for the fit
+    /// before its advantages, so TRPO stays exactly on-policy and the numbers are those of
+    /// `false` to the bit. `false`: the fit runs beside the policy step and the actors wait
+    /// for both (the schedule before issue 18).
+    pub overlap_value_fit: bool,
 }
 
 /// Demonstration files (`.npz` + `<stem>.json`, see `dail_common::demos`). Relative paths are
@@ -527,6 +533,7 @@ impl Default for TrpoConfig {
             vf_epochs: 30,
             vf_minibatch: 128,
             fvp_subsample: 1.0,
+            overlap_value_fit: true,
         }
     }
 }
@@ -707,12 +714,25 @@ impl Config {
                 c.adroit_defaults(env);
             }
         }
-        // The pole angle, the one quantity both swing-ups observe alike: the pendulum's
-        // `orientation` (cos, sin) and the cart-pole's pole cos and sin (`position[1..3]`). Only
-        // fused GW (`[gwil] fused_alpha` below 1) reads it.
-        if name == "dmc-pendulum-cartpole" {
-            c.gwil.fused_expert_coords = vec![0, 1];
-            c.gwil.fused_learner_coords = vec![1, 2];
+        // The link angles, the one quantity the swing-ups observe alike, each as (cos, sin) of
+        // the angle from upright: the pendulum's `orientation` (obs 0, 1), the cart-pole's pole
+        // (obs 1, 2), the acrobot's upper and lower link (obs 2, 0 and 3, 1; both links are
+        // world-frame orientations, so a one-link pendulum is an acrobot with both links at its
+        // angle). Only fused GW (`[gwil] fused_alpha` below 1) reads them.
+        match name {
+            "dmc-pendulum-cartpole" => {
+                c.gwil.fused_expert_coords = vec![0, 1];
+                c.gwil.fused_learner_coords = vec![1, 2];
+            }
+            "dmc-pendulum-acrobot" => {
+                c.gwil.fused_expert_coords = vec![0, 1, 0, 1];
+                c.gwil.fused_learner_coords = vec![2, 0, 3, 1];
+            }
+            "dmc-acrobot-cartpole" => {
+                c.gwil.fused_expert_coords = vec![2, 0, 3, 1];
+                c.gwil.fused_learner_coords = vec![1, 2, 1, 2];
+            }
+            _ => {}
         }
         Ok(c)
     }

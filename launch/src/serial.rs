@@ -118,8 +118,13 @@ pub fn run(
         if u != before {
             progress.poll();
         }
+        let due = u != before && every > 0 && u.is_multiple_of(every);
+        if due {
+            // A checkpoint waits for the value fit running beside collection.
+            learner.finish_value_fit()?;
+        }
         let ckpt = dir.join(CHECKPOINT_DIR).join(checkpoint::file_name(u));
-        if u != before && every > 0 && u.is_multiple_of(every) && ckpt.exists() {
+        if due && ckpt.exists() {
             // The learner just wrote checkpoint `u`; the actors have not yet taken its weights.
             // (GAMA-PA's exploration updates write none: they are not checkpointed.)
             save_actors(dir, u, &actors)?;

@@ -52,6 +52,12 @@ pub enum LearnerError {
         "stopped before the final evaluation: no summary written (resume the run to finish it)"
     )]
     NoFinalEvaluation,
+    /// The thread that fits the value net beside collection could not be started.
+    #[error("starting the value-fit thread")]
+    ValueFitThread(#[source] std::io::Error),
+    /// The value-fit thread panicked (a bug: the fit's shapes are fixed by the config).
+    #[error("the value-fit thread panicked")]
+    ValueFitPanicked,
     /// A checkpoint could not be written or read.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),

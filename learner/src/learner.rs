@@ -41,8 +41,9 @@ use crate::rollout::Batch;
 use crate::run_files::{
     write_json, write_metrics_csv, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE,
 };
-use crate::trpo::{Trpo, TrpoStats};
+use crate::trpo::{Trpo, TrpoStats, ValueFit};
 use dail_common::checkpoint::{newest_valid, Checkpoint};
+use dail_common::nn::{Adam, Mlp};
 
 /// How long the learner waits for the configured actors to join.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
@@ -180,6 +181,14 @@ pub struct Learner<S: Service> {
     final_eval: Option<(EvalResult, f64)>,
     /// The highest version whose weights were published in this incarnation.
     published: Option<u64>,
+    /// The last update's value fit, running while the actors collect (`[trpo]
+    /// overlap_value_fit`); finished before anything reads the value net.
+    value_fit: Option<ValueFitThread>,
+    /// Seconds of the last finished value fit and seconds the learner waited for it
+    /// (logged with the next update).
+    value_fit_times: Option<(f64, f64)>,
+    /// Value fits thrown away because they came out non-finite (this incarnation).
+    discarded_value_fits: u64,
 }
 
 impl<S: Service> Learner<S> {
@@ -279,6 +288,9 @@ impl<S: Service> Learner<S> {
             stopping: false,
             final_eval: None,
             published: None,
+            value_fit: None,
+            value_fit_times: None,
+            discarded_value_fits: 0,
             cfg,
         };
         l.publish(false)?;
@@ -787,17 +799,20 @@ impl<S: Service> Learner<S> {
         if matches!(self.algo, Algo::GamaPa(_)) {
             return self.explore_for_gama_pa(n);
         }
+        // The advantages need the last update's value fit.
+        self.finish_value_fit()?;
         // The update's random stream is a function of (seed, update index), so a resumed run
         // draws what the uninterrupted one would have.
         self.rng = stream(self.cfg.seed, u64::MAX - 1, 1, self.counters.updates + 1);
-        let (stats, algo_metrics) = match guarded_update(
+        let (stats, algo_metrics, fit) = match guarded_update(
             &mut self.trpo,
             &mut self.algo,
             &self.batch,
             &self.norm,
             &mut self.rng,
+            self.cfg.trpo.overlap_value_fit,
         ) {
-            Guarded::Applied(stats, m) => (stats, m),
+            Guarded::Applied(stats, m, fit) => (stats, m, fit),
             Guarded::RolledBack(why) => {
                 // The batch is discarded; actors get a fresh quota under a new version number
                 // with the unchanged parameters.
@@ -879,6 +894,12 @@ impl<S: Service> Learner<S> {
         for (k, v) in algo_metrics {
             rec[k] = v;
         }
+        if let Some((fit_s, wait_s)) = self.value_fit_times.take() {
+            // The previous update's fit, which ran while this batch was collected.
+            rec["perf/value_fit_s"] = json!(fit_s);
+            rec["perf/value_fit_wait_s"] = json!(wait_s);
+            rec["debug/discarded_value_fits"] = json!(self.discarded_value_fits);
+        }
         // The user-facing progress (bar or periodic lines) is drawn by `dail train` from
         // metrics.jsonl; this per-update line is for `RUST_LOG=debug`.
         tracing::debug!(
@@ -904,8 +925,51 @@ impl<S: Service> Learner<S> {
             a.done_version = None;
         }
         let every = self.cfg.run.checkpoint_every_updates;
-        if every > 0 && self.counters.updates.is_multiple_of(every) {
+        let checkpoint_due = every > 0 && self.counters.updates.is_multiple_of(every);
+        if let Some(fit) = fit {
+            // The actors get the new policy now; V is fitted while they collect. The
+            // checkpoint of this update is taken now and completed with the fitted V.
+            let checkpoint = checkpoint_due.then(|| self.checkpoint());
+            let (mut value, mut opt) = (self.trpo.value.clone(), self.trpo.value_opt.clone());
+            let handle = std::thread::Builder::new()
+                .name("value-fit".into())
+                .spawn(move || {
+                    let t = Instant::now();
+                    fit.run(&mut value, &mut opt);
+                    (value, opt, t.elapsed().as_secs_f64())
+                })
+                .map_err(LearnerError::ValueFitThread)?;
+            self.value_fit = Some(ValueFitThread { handle, checkpoint });
+        } else if checkpoint_due {
             self.write_checkpoint()?;
+        }
+        Ok(())
+    }
+
+    /// Waits for the value fit in flight, if any, and takes its networks (keeping the ones
+    /// before it, with a warning, if it came out non-finite); writes the checkpoint that waited
+    /// for it. The learner calls it itself before anything reads the value net; a driver that
+    /// needs the checkpoint of the update just done on disk now (serial mode) calls it too.
+    pub fn finish_value_fit(&mut self) -> Result<(), LearnerError> {
+        let Some(ValueFitThread { handle, checkpoint }) = self.value_fit.take() else {
+            return Ok(());
+        };
+        let t = Instant::now();
+        let (value, opt, fit_s) = handle.join().map_err(|_| LearnerError::ValueFitPanicked)?;
+        self.value_fit_times = Some((fit_s, t.elapsed().as_secs_f64()));
+        if value.params().iter().all(|x| x.is_finite()) {
+            self.trpo.value = value;
+            self.trpo.value_opt = opt;
+        } else {
+            self.discarded_value_fits += 1;
+            tracing::warn!(
+                update = self.counters.updates,
+                "the value fit came out non-finite; the value net stays as before it"
+            );
+        }
+        if let Some(mut ck) = checkpoint {
+            self.fill_value_nets(&mut ck);
+            self.write_checkpoint_file(&ck)?;
         }
         Ok(())
     }
@@ -947,15 +1011,16 @@ impl<S: Service> Learner<S> {
 
     /// Everything needed to continue this run: networks, optimiser states, normaliser,
     /// counters and algorithm state (random streams are functions of the counters).
+    ///
+    /// While a value fit runs (`[trpo] overlap_value_fit`) the value net in it is the one
+    /// before the fit; [`Learner::write_checkpoint`] waits for the fit first.
     pub fn checkpoint(&self) -> Checkpoint {
-        use dail_common::torch_names::{NamedNets, PolicyMeta, VALUE};
+        use dail_common::torch_names::{NamedNets, PolicyMeta};
         // Networks named per layer as torch.nn.Sequential names them (torch_names docs); the
         // Adam moments stay flat, under `adam.`.
         let mut named = NamedNets::default();
         named.policy(&self.trpo.policy);
-        named.mlp(VALUE, &self.trpo.value, &self.trpo.value.params());
-        named.flat("adam.value.m", self.trpo.value_opt.m.clone());
-        named.flat("adam.value.v", self.trpo.value_opt.v.clone());
+        self.value_nets(&mut named);
         let mut algo_meta = serde_json::Value::Null;
         if let Algo::DailGan { gan, .. } | Algo::Gail { gan, .. } = &self.algo {
             let st = gan.state();
@@ -1033,6 +1098,29 @@ impl<S: Service> Learner<S> {
         }
     }
 
+    /// The value net and its Adam moments, as [`Learner::checkpoint`] names them.
+    fn value_nets(&self, named: &mut dail_common::torch_names::NamedNets) {
+        use dail_common::torch_names::VALUE;
+        named.mlp(VALUE, &self.trpo.value, &self.trpo.value.params());
+        named.flat("adam.value.m", self.trpo.value_opt.m.clone());
+        named.flat("adam.value.v", self.trpo.value_opt.v.clone());
+    }
+
+    /// Puts the current value net and its optimiser into a checkpoint taken before the fit.
+    fn fill_value_nets(&self, ck: &mut Checkpoint) {
+        let mut named = dail_common::torch_names::NamedNets::default();
+        self.value_nets(&mut named);
+        for t in named.tensors {
+            let slot = ck
+                .tensors
+                .iter_mut()
+                .find(|c| c.name == t.name)
+                .expect("a learner checkpoint holds the value net");
+            *slot = t;
+        }
+        ck.meta["value_adam_t"] = json!(self.trpo.value_opt.t);
+    }
+
     /// The evaluation a checkpoint taken now must ask for again on resume: the one about to
     /// start, or the periodic one in flight.
     fn saved_eval(&self) -> Option<SavedEval> {
@@ -1047,12 +1135,17 @@ impl<S: Service> Learner<S> {
         })
     }
 
-    /// Writes a checkpoint now (atomically; keeps the newest `run.keep_checkpoints`).
-    pub fn write_checkpoint(&self) -> Result<PathBuf, LearnerError> {
+    /// Writes a checkpoint now (atomically; keeps the newest `run.keep_checkpoints`), after
+    /// the value fit in flight, if any.
+    pub fn write_checkpoint(&mut self) -> Result<PathBuf, LearnerError> {
+        self.finish_value_fit()?;
+        let ck = self.checkpoint();
+        self.write_checkpoint_file(&ck)
+    }
+
+    fn write_checkpoint_file(&self, ck: &Checkpoint) -> Result<PathBuf, LearnerError> {
         let dir = self.run_dir.join(CHECKPOINT_DIR);
-        let path = self
-            .checkpoint()
-            .write(&dir, self.cfg.run.keep_checkpoints)?;
+        let path = ck.write(&dir, self.cfg.run.keep_checkpoints)?;
         tracing::debug!(path = %path.display(), "checkpoint written");
         write_metrics_csv(&self.run_dir)?;
         Ok(path)
@@ -1253,6 +1346,10 @@ impl<S: Service> Learner<S> {
     pub fn finish(mut self) -> Result<Summary, LearnerError> {
         self.publish(true)?;
         if !self.algo.is_offline() {
+            // The final checkpoint holds the same update as one waiting for the fit: one file.
+            if let Some(f) = &mut self.value_fit {
+                f.checkpoint = None;
+            }
             self.write_checkpoint()?;
         }
         if let Algo::GamaPa(g) = &self.algo {
@@ -1307,20 +1404,28 @@ impl<S: Service> Learner<S> {
 
 /// Outcome of [`guarded_update`].
 pub enum Guarded {
-    /// The update was applied; its TRPO statistics and the algorithm's metrics.
-    Applied(TrpoStats, serde_json::Map<String, serde_json::Value>),
+    /// The update was applied; its TRPO statistics, the algorithm's metrics, and the value fit
+    /// still to run where the update was asked to leave it (`overlap`).
+    Applied(
+        TrpoStats,
+        serde_json::Map<String, serde_json::Value>,
+        Option<ValueFit>,
+    ),
     /// Something non-finite appeared; every network is as before the update. Why, in words.
     RolledBack(String),
 }
 
 /// Rewards (training a discriminator where there is one) and one TRPO update, undone entirely
-/// if a reward, a loss or a parameter comes out non-finite.
+/// if a reward, a loss or a parameter comes out non-finite. With `overlap` the value fit is
+/// not run but handed back ([`Trpo::policy_update`]); the value net is then checked when the
+/// fit is done ([`Learner`] keeps the net it had where the fit comes out non-finite).
 pub fn guarded_update(
     trpo: &mut Trpo,
     algo: &mut Algo,
     batch: &Batch,
     norm: &ObsNormalizer,
     rng: &mut StdRng,
+    overlap: bool,
 ) -> Guarded {
     let trpo_backup = trpo.clone();
     let gan_backup = algo.gan_state();
@@ -1333,7 +1438,12 @@ pub fn guarded_update(
     if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
         return restore(trpo, algo, format!("reward of row {i} is {}", rewards[i]));
     }
-    let stats = trpo.update(batch, &rewards, norm, rng);
+    let (stats, fit) = if overlap {
+        let (stats, fit) = trpo.policy_update(batch, &rewards, norm, rng);
+        (stats, Some(fit))
+    } else {
+        (trpo.update(batch, &rewards, norm, rng), None)
+    };
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
     if !stats.kl.is_finite() || !stats.value_loss.is_finite() || !stats.surrogate_new.is_finite() {
         return restore(
@@ -1348,7 +1458,16 @@ pub fn guarded_update(
     if !finite(&trpo.policy.params()) || !finite(&trpo.value.params()) {
         return restore(trpo, algo, "non-finite network parameters".into());
     }
-    Guarded::Applied(stats, metrics)
+    Guarded::Applied(stats, metrics, fit)
+}
+
+/// A value fit running on its own thread ([`Trpo::policy_update`]): it owns copies of the
+/// value net and its optimiser and hands them back, fitted, with its wall time.
+struct ValueFitThread {
+    handle: std::thread::JoinHandle<(Mlp, Adam, f64)>,
+    /// The checkpoint due after the update that started the fit, complete except for the
+    /// value net and its optimiser, which the fit's result fills in before it is written.
+    checkpoint: Option<Checkpoint>,
 }
 
 #[cfg(test)]
@@ -1556,6 +1675,7 @@ mod tests {
             &b,
             &ObsNormalizer::identity(4),
             &mut rng,
+            false,
         );
         match out {
             Guarded::RolledBack(why) => assert!(why.contains("row 7"), "{why}"),
@@ -1584,6 +1704,7 @@ mod tests {
             &b,
             &ObsNormalizer::identity(4),
             &mut rng,
+            false,
         );
         assert!(
             matches!(out, Guarded::RolledBack(_)),
@@ -1598,6 +1719,7 @@ mod tests {
             &b,
             &ObsNormalizer::identity(4),
             &mut rng,
+            false,
         );
         assert!(matches!(out, Guarded::Applied(..)));
     }

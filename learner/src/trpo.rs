@@ -12,9 +12,15 @@
 //!    first step with KL(old‖new) ≤ max_kl and L(new) > L(old); otherwise θ stays.
 //! 7. Value regression with Adam on the GAE returns.
 //!
-//! Steps 4–6 and step 7 need only the advantages and returns of steps 2–3, so they run side by
-//! side on rayon's pool (`rayon::join`), each with its own random stream forked from the
-//! update's; on one thread they run one after the other with the same result.
+//! Steps 4–6 and step 7 need only the advantages and returns of steps 2–3, and each draws from
+//! its own random stream forked from the update's, so they can run in either of two schedules
+//! with the same arithmetic:
+//! * [`Trpo::update`]: side by side on rayon's pool (`rayon::join`), both done when it returns;
+//! * [`Trpo::policy_update`]: steps 1–6 now, step 7 handed back as a [`ValueFit`] to run
+//!   later, on another thread (the learner publishes the new policy first and fits V while the
+//!   actors collect the next batch: `[trpo] overlap_value_fit`). The next update's advantages
+//!   need the fitted V, so the learner finishes the fit before them and TRPO stays exactly
+//!   on-policy; a unit test checks both schedules give the same networks to the bit.
 
 use dail_common::config::{Config, TrpoConfig};
 use dail_common::nn::{dot, Adam, Mlp};
@@ -153,6 +159,7 @@ impl Trpo {
     }
 
     /// One TRPO update on `batch` with per-row `rewards`; `norm` is the snapshot the actors used.
+    /// The policy step and the value fit run side by side; both are done when it returns.
     pub fn update(
         &mut self,
         batch: &Batch,
@@ -160,6 +167,63 @@ impl Trpo {
         norm: &ObsNormalizer,
         rng: &mut impl Rng,
     ) -> TrpoStats {
+        let (mut stats, adv, fit, mut policy_rng) = self.advantages(batch, rewards, norm, rng);
+        // Steps 4–6 move the policy, step 7 the value net; given the advantages and returns
+        // neither needs the other, so they run side by side (the actors are waiting for the
+        // new weights anyway, and the cores are otherwise idle). Each draws from its own stream.
+        let ValueFit {
+            obs,
+            obs_dim,
+            returns,
+            rng: mut vf_rng,
+            cfg,
+        } = fit;
+        let Self {
+            policy,
+            value,
+            value_opt,
+            ..
+        } = self;
+        let ((), ()) = rayon::join(
+            || policy_step(policy, &cfg, batch, &obs, &adv, &mut stats, &mut policy_rng),
+            || fit_value(value, value_opt, &cfg, &obs, obs_dim, &returns, &mut vf_rng),
+        );
+        stats
+    }
+
+    /// Steps 1–6 of [`Trpo::update`] (the policy moves; the value net does not) and step 7 as
+    /// a [`ValueFit`] for the caller to run, on `self.value` and `self.value_opt` or on copies
+    /// of them, before the next update. Same random draws, same arithmetic: running the fit
+    /// right away gives exactly what [`Trpo::update`] gives.
+    pub fn policy_update(
+        &mut self,
+        batch: &Batch,
+        rewards: &[f32],
+        norm: &ObsNormalizer,
+        rng: &mut impl Rng,
+    ) -> (TrpoStats, ValueFit) {
+        let (mut stats, adv, fit, mut policy_rng) = self.advantages(batch, rewards, norm, rng);
+        policy_step(
+            &mut self.policy,
+            &fit.cfg,
+            batch,
+            &fit.obs,
+            &adv,
+            &mut stats,
+            &mut policy_rng,
+        );
+        (stats, fit)
+    }
+
+    /// Steps 1–3 and the two forked random streams: statistics so far, advantages, the value
+    /// fit's inputs (with its stream), the policy step's stream.
+    fn advantages(
+        &self,
+        batch: &Batch,
+        rewards: &[f32],
+        norm: &ObsNormalizer,
+        rng: &mut impl Rng,
+    ) -> (TrpoStats, Vec<f32>, ValueFit, StdRng) {
         let cfg = self.cfg.clone();
         let n = batch.len();
         let od = batch.obs_dim;
@@ -192,22 +256,43 @@ impl Trpo {
                 .for_each(|a| *a = ((f64::from(*a) - m) / (s + 1e-8)) as f32);
         }
 
-        // Steps 4–6 move the policy, step 7 the value net; given the advantages and returns
-        // neither needs the other, so they run side by side (the actors are waiting for the
-        // new weights anyway, and the cores are otherwise idle). Each draws from its own stream.
         let mut fork = || StdRng::from_rng(&mut *rng).expect("StdRng seeds from any Rng");
-        let (mut policy_rng, mut vf_rng) = (fork(), fork());
-        let Self {
-            policy,
+        let (policy_rng, vf_rng) = (fork(), fork());
+        let fit = ValueFit {
+            obs,
+            obs_dim: od,
+            returns,
+            rng: vf_rng,
+            cfg,
+        };
+        (stats, adv, fit, policy_rng)
+    }
+}
+
+/// Step 7 of one update, detached from it: the batch's normalised observations, the GAE
+/// returns and the fit's own random stream, owned, so it can run on another thread while the
+/// actors collect with the new policy ([`Trpo::policy_update`]).
+pub struct ValueFit {
+    obs: Vec<f32>,
+    obs_dim: usize,
+    returns: Vec<f32>,
+    rng: StdRng,
+    cfg: TrpoConfig,
+}
+
+impl ValueFit {
+    /// Fits `value` (with its optimiser `value_opt`) to the returns: `vf_epochs` passes of
+    /// shuffled `vf_minibatch`-row Adam steps.
+    pub fn run(mut self, value: &mut Mlp, value_opt: &mut Adam) {
+        fit_value(
             value,
             value_opt,
-            ..
-        } = self;
-        let ((), ()) = rayon::join(
-            || policy_step(policy, &cfg, batch, &obs, &adv, &mut stats, &mut policy_rng),
-            || fit_value(value, value_opt, &cfg, &obs, od, &returns, &mut vf_rng),
+            &self.cfg,
+            &self.obs,
+            self.obs_dim,
+            &self.returns,
+            &mut self.rng,
         );
-        stats
     }
 }
 
@@ -438,6 +523,55 @@ mod tests {
         let b = batch(&[false; 4], &[false; 4], &[(0, 2), (2, 2)]);
         let (adv, _) = gae(&b, &[1.0; 4], &[0.0; 4], &[0.0; 4], 1.0, 1.0);
         assert_eq!(adv, vec![2.0, 1.0, 2.0, 1.0]);
+    }
+
+    /// The overlapped schedule (policy step now, value fit later on another thread) changes
+    /// when the fit runs, not what it computes.
+    #[test]
+    fn policy_update_then_value_fit_is_update_to_the_bit() {
+        let cfg = Config::for_task("pendulum").unwrap();
+        let spec = dail_common::env_spec::env_spec("Pendulum-v1").unwrap();
+        let mut init = StdRng::seed_from_u64(3);
+        let policy = Policy::for_run(&cfg, &spec, &mut init);
+        let value = value_net(&cfg, 3, &mut init);
+        let mut a = Trpo::new(policy, value, cfg.trpo.clone());
+        let mut b = a.clone();
+        let n = 700;
+        let mut bt = batch(&vec![false; n], &vec![false; n], &[(0, 400), (400, 300)]);
+        bt.obs_dim = 3;
+        for i in 0..n {
+            let x = 0.013 * i as f32;
+            bt.obs.extend_from_slice(&[x.cos(), x.sin(), 0.3 * x]);
+            bt.next_obs
+                .extend_from_slice(&[(x + 0.01).cos(), (x + 0.01).sin(), 0.3 * x]);
+            bt.actions.push((3.0 * x).sin());
+        }
+        bt.actor_logp = a.policy.log_prob(&bt.obs, &bt.actions, n);
+        let rewards: Vec<f32> = (0..n).map(|i| ((i % 17) as f32 - 8.0) * 0.1).collect();
+        let norm = ObsNormalizer::identity(3);
+        for round in 0..3u64 {
+            let sa = a.update(&bt, &rewards, &norm, &mut StdRng::seed_from_u64(round));
+            let (sb, fit) =
+                b.policy_update(&bt, &rewards, &norm, &mut StdRng::seed_from_u64(round));
+            let (mut v, mut o) = (b.value.clone(), b.value_opt.clone());
+            std::thread::spawn(move || {
+                fit.run(&mut v, &mut o);
+                (v, o)
+            })
+            .join()
+            .map(|(v, o)| {
+                b.value = v;
+                b.value_opt = o;
+            })
+            .unwrap();
+            assert_eq!(sa, sb, "round {round}");
+            assert!(sa.kl > 0.0, "the policy moved in round {round}");
+            assert_eq!(a.policy.params(), b.policy.params(), "round {round}");
+            assert_eq!(a.value.params(), b.value.params(), "round {round}");
+            assert_eq!(a.value_opt.m, b.value_opt.m);
+            assert_eq!(a.value_opt.v, b.value_opt.v);
+            assert_eq!(a.value_opt.t, b.value_opt.t);
+        }
     }
 
     #[test]

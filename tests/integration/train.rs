@@ -408,6 +408,83 @@ fn serial_mode_is_deterministic() {
     );
 }
 
+/// `[trpo] overlap_value_fit` changes when the value net is fitted (on its own thread while
+/// the actors collect the next batch), not what is computed: serial runs with and without it
+/// end with the same parameters, log the same value losses update by update, and write the
+/// same networks into their checkpoints; only the overlapped one times its fits.
+#[test]
+fn overlapped_value_fit_changes_the_schedule_not_the_numbers() {
+    let dir = scratch("overlap");
+    let mut runs = vec![];
+    for overlap in [false, true] {
+        let sub = dir.join(format!("o{overlap}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        let cfg = write_config(
+            &sub,
+            &format!(
+                "task = \"pendulum\"\nactors = 2\n[run]\ntotal_env_steps = 6144\n\
+                 target_return = \"off\"\ncheckpoint_every_updates = 2\nkeep_checkpoints = 0\n\
+                 final_eval_episodes = 5\n[trpo]\nbatch_steps = 1024\noverlap_value_fit = {overlap}\n"
+            ),
+        );
+        let run = sub.join("run");
+        let out = run_dail(
+            &[
+                "train",
+                "--config",
+                cfg.to_str().unwrap(),
+                "--serial",
+                "--out",
+                run.to_str().unwrap(),
+            ],
+            Duration::from_secs(300),
+        );
+        assert!(out.status.success(), "{}", show(&out));
+        runs.push(run);
+    }
+    let records = |run: &std::path::Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(run.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (serial, overlapped) = (records(&runs[0]), records(&runs[1]));
+    assert_eq!(serial.len(), 6, "one record per update");
+    assert_eq!(serial.len(), overlapped.len());
+    for (a, b) in serial.iter().zip(&overlapped) {
+        for key in [
+            "losses/value",
+            "losses/explained_variance",
+            "losses/policy_kl",
+        ] {
+            assert_eq!(a[key], b[key], "{key} at update {}", a["update"]);
+        }
+        assert!(a.get("perf/value_fit_s").is_none(), "{a}");
+    }
+    // The first update has no earlier fit to time; every later one times the one before it.
+    for b in &overlapped[1..] {
+        assert!(
+            b["perf/value_fit_s"].as_f64().is_some_and(|s| s > 0.0),
+            "{b}"
+        );
+        assert_eq!(b["debug/discarded_value_fits"], 0, "{b}");
+    }
+    assert_eq!(
+        read_json(&runs[0].join("final_policy.json")),
+        read_json(&runs[1].join("final_policy.json"))
+    );
+    for update in [2u64, 4, 6] {
+        let file = format!("checkpoints/ckpt-{update:08}.safetensors");
+        let [a, b] = [&runs[0], &runs[1]].map(|r| {
+            dail_common::checkpoint::Checkpoint::read(&r.join(&file), None)
+                .unwrap_or_else(|e| panic!("{file}: {e}"))
+        });
+        assert_eq!(a.tensors, b.tensors, "{file}: networks differ");
+        assert_eq!(a.meta["value_adam_t"], b.meta["value_adam_t"]);
+    }
+}
+
 /// A run stopped after 4 updates resumes from its checkpoint with another actor count and
 /// trains on: counters continue, the policy version goes on from the checkpoint's, and
 /// metrics are appended, not restarted.
