@@ -30,6 +30,7 @@ use dail_common::wire::{
 use iceoryx2::prelude::Service;
 use rand::rngs::StdRng;
 
+use crate::env::synthetic::Synthetic;
 use crate::env::{make_env_with, AdroitDomain, Env, EnvSpec};
 use crate::error::ActorError;
 use crate::eval::{policy_mode, random_action, random_action_stream, run_episode};
@@ -146,6 +147,17 @@ pub struct ActorWorker<S: Service> {
     eval_domains: EvalDomains,
     /// GAMA-PA's adapted policy, with the (version, epoch) of the weights that carried it.
     adapted: Option<(u64, u32, AdaptedPolicy)>,
+    /// `[actor] synthetic_env`: every env copy is a shape-only stand-in (benchmarks).
+    synthetic_env: bool,
+}
+
+/// The env `id` in `domain`, or its shape-only stand-in ([`Synthetic`]) for benchmarks.
+fn build_env(synthetic: bool, id: &str, domain: &AdroitDomain) -> Result<Box<dyn Env>, ActorError> {
+    Ok(if synthetic {
+        Box::new(Synthetic::new(crate::env::env_spec(id)?))
+    } else {
+        make_env_with(id, domain)?
+    })
 }
 
 impl<S: Service> ActorWorker<S> {
@@ -157,7 +169,7 @@ impl<S: Service> ActorWorker<S> {
         let mut env_rngs = Vec::with_capacity(k);
         let domain = learner_domain(cfg);
         for i in 0..k {
-            envs.push(make_env_with(cfg.env_id(), &domain)?);
+            envs.push(build_env(cfg.actor.synthetic_env, cfg.env_id(), &domain)?);
             env_rngs.push(stream(cfg.seed, actor_id as u64, purpose::ENV, i as u64));
         }
         let spec = envs[0].spec().clone();
@@ -202,12 +214,16 @@ impl<S: Service> ActorWorker<S> {
             stats: ActorStats::default(),
             eval_jobs: VecDeque::new(),
             // Built now, so no evaluation waits for a model to load.
-            eval_envs: vec![(EvalDomain::Learner, make_env_with(cfg.env_id(), &domain)?)],
+            eval_envs: vec![(
+                EvalDomain::Learner,
+                build_env(cfg.actor.synthetic_env, cfg.env_id(), &domain)?,
+            )],
             eval_domains: EvalDomains {
                 learner: (cfg.env_id().to_string(), domain),
                 expert: (cfg.expert_env_id().to_string(), expert_domain(cfg)),
             },
             adapted: None,
+            synthetic_env: cfg.actor.synthetic_env,
             spec,
         })
     }
@@ -380,8 +396,8 @@ impl<S: Service> ActorWorker<S> {
                     EvalDomain::Learner => &self.eval_domains.learner,
                     EvalDomain::Expert => &self.eval_domains.expert,
                 };
-                self.eval_envs
-                    .push((job.domain, make_env_with(id, domain)?));
+                let env = build_env(self.synthetic_env, id, domain)?;
+                self.eval_envs.push((job.domain, env));
                 self.eval_envs.len() - 1
             }
         };

@@ -259,6 +259,11 @@ pub struct ActorConfig {
     /// collecting with the held policy (false: fragments of superseded versions are then dropped
     /// by the learner and counted as stale — a throughput mode that also exercises that guard).
     pub wait_for_weights: bool,
+    /// Benchmarks only: every env copy (training and evaluation) is a stand-in with the
+    /// task's shapes and no physics (pseudo-random observations, reward 0, no termination,
+    /// the task's time limit), so that a run measures what the learner can train on
+    /// (`dail bench --only learner/ceiling`). Its returns mean nothing.
+    pub synthetic_env: bool,
 }
 
 /// Policy and value networks.
@@ -309,10 +314,10 @@ pub struct TrpoConfig {
     pub vf_minibatch: usize,
     /// Fraction of the batch used for Fisher-vector products (1.0: all; CleanRL/SB3 `sub_sampling_factor`).
     pub fvp_subsample: f64,
-    /// Publish the new policy as soon as its step is done and fit the value net on another
-    /// thread while the actors collect the next batch; the next update waits for the fit
-    /// before its advantages, so TRPO stays exactly on-policy and the numbers are those of
-    /// `false` to the bit. `false`: the fit runs beside the policy step and the actors wait
+    /// Fit the value net beside the policy step as a job of its own, publish the new policy as
+    /// soon as its step is done, and let the fit go on while the actors collect the next
+    /// batch; the next update waits for the fit before its advantages, so TRPO stays exactly
+    /// on-policy and the numbers are those of `false` to the bit. `false`: the actors wait
     /// for both (the schedule before issue 18).
     pub overlap_value_fit: bool,
 }
@@ -500,6 +505,7 @@ impl Default for ActorConfig {
             envs_per_actor: 4,
             fragment_steps: 256,
             wait_for_weights: true,
+            synthetic_env: false,
         }
     }
 }

@@ -8,6 +8,8 @@
 //!   batched policy forward — steps per second on one core, for the envs that have a task;
 //! - `nn/policy_act/…`, `gan/train/…`, `trpo/update/…`, `gw/…`: what the learner's parts cost
 //!   ([`crate::bench_learner`]);
+//! - `learner/ceiling/<task>`: env steps per second one learner trains on when its actors cost
+//!   nothing, with and without the value fit overlapped ([`crate::bench_ceiling`]);
 //! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
 //!   publisher processes that write rows straight into loaned samples;
 //! - `transport/round_trip`: the learner publishes a weights sample (a CartPole policy's
@@ -60,6 +62,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
         );
     }
     crate::bench_learner::run(secs, &wanted)?;
+    crate::bench_ceiling::run(&wanted)?;
     for p in [1usize, 2]
         .into_iter()
         .filter(|_| wanted("transport/ingest"))

@@ -3,6 +3,7 @@
 
 mod act;
 mod bench;
+mod bench_ceiling;
 mod bench_learner;
 mod cli;
 mod configs;

@@ -52,11 +52,9 @@ pub enum LearnerError {
         "stopped before the final evaluation: no summary written (resume the run to finish it)"
     )]
     NoFinalEvaluation,
-    /// The thread that fits the value net beside collection could not be started.
-    #[error("starting the value-fit thread")]
-    ValueFitThread(#[source] std::io::Error),
-    /// The value-fit thread panicked (a bug: the fit's shapes are fixed by the config).
-    #[error("the value-fit thread panicked")]
+    /// The value fit running beside collection died (a panic: a bug, since the fit's shapes
+    /// are fixed by the config).
+    #[error("the value fit running beside collection died")]
     ValueFitPanicked,
     /// A checkpoint could not be written or read.
     #[error(transparent)]

@@ -41,9 +41,8 @@ use crate::rollout::Batch;
 use crate::run_files::{
     write_json, write_metrics_csv, MetricsLog, SavedPolicy, Summary, POLICY_FILE, SUMMARY_FILE,
 };
-use crate::trpo::{Trpo, TrpoStats, ValueFit};
+use crate::trpo::{RunningFit, Trpo, TrpoStats};
 use dail_common::checkpoint::{newest_valid, Checkpoint};
-use dail_common::nn::{Adam, Mlp};
 
 /// How long the learner waits for the configured actors to join.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(60);
@@ -183,7 +182,7 @@ pub struct Learner<S: Service> {
     published: Option<u64>,
     /// The last update's value fit, running while the actors collect (`[trpo]
     /// overlap_value_fit`); finished before anything reads the value net.
-    value_fit: Option<ValueFitThread>,
+    value_fit: Option<PendingFit>,
     /// Seconds of the last finished value fit and seconds the learner waited for it
     /// (logged with the next update).
     value_fit_times: Option<(f64, f64)>,
@@ -794,13 +793,13 @@ impl<S: Service> Learner<S> {
     }
 
     fn update(&mut self) -> Result<(), LearnerError> {
-        let t0 = Instant::now();
         let n = self.batch.len();
         if matches!(self.algo, Algo::GamaPa(_)) {
             return self.explore_for_gama_pa(n);
         }
         // The advantages need the last update's value fit.
         self.finish_value_fit()?;
+        let t0 = Instant::now();
         // The update's random stream is a function of (seed, update index), so a resumed run
         // draws what the uninterrupted one would have.
         self.rng = stream(self.cfg.seed, u64::MAX - 1, 1, self.counters.updates + 1);
@@ -811,7 +810,7 @@ impl<S: Service> Learner<S> {
             &self.norm,
             &mut self.rng,
             self.cfg.trpo.overlap_value_fit,
-        ) {
+        )? {
             Guarded::Applied(stats, m, fit) => (stats, m, fit),
             Guarded::RolledBack(why) => {
                 // The batch is discarded; actors get a fresh quota under a new version number
@@ -926,20 +925,11 @@ impl<S: Service> Learner<S> {
         }
         let every = self.cfg.run.checkpoint_every_updates;
         let checkpoint_due = every > 0 && self.counters.updates.is_multiple_of(every);
-        if let Some(fit) = fit {
+        if let Some(thread) = fit {
             // The actors get the new policy now; V is fitted while they collect. The
             // checkpoint of this update is taken now and completed with the fitted V.
             let checkpoint = checkpoint_due.then(|| self.checkpoint());
-            let (mut value, mut opt) = (self.trpo.value.clone(), self.trpo.value_opt.clone());
-            let handle = std::thread::Builder::new()
-                .name("value-fit".into())
-                .spawn(move || {
-                    let t = Instant::now();
-                    fit.run(&mut value, &mut opt);
-                    (value, opt, t.elapsed().as_secs_f64())
-                })
-                .map_err(LearnerError::ValueFitThread)?;
-            self.value_fit = Some(ValueFitThread { handle, checkpoint });
+            self.value_fit = Some(PendingFit { thread, checkpoint });
         } else if checkpoint_due {
             self.write_checkpoint()?;
         }
@@ -951,11 +941,11 @@ impl<S: Service> Learner<S> {
     /// for it. The learner calls it itself before anything reads the value net; a driver that
     /// needs the checkpoint of the update just done on disk now (serial mode) calls it too.
     pub fn finish_value_fit(&mut self) -> Result<(), LearnerError> {
-        let Some(ValueFitThread { handle, checkpoint }) = self.value_fit.take() else {
+        let Some(PendingFit { thread, checkpoint }) = self.value_fit.take() else {
             return Ok(());
         };
         let t = Instant::now();
-        let (value, opt, fit_s) = handle.join().map_err(|_| LearnerError::ValueFitPanicked)?;
+        let (value, opt, fit_s) = thread.join().ok_or(LearnerError::ValueFitPanicked)?;
         self.value_fit_times = Some((fit_s, t.elapsed().as_secs_f64()));
         if value.params().iter().all(|x| x.is_finite()) {
             self.trpo.value = value;
@@ -1405,20 +1395,21 @@ impl<S: Service> Learner<S> {
 /// Outcome of [`guarded_update`].
 pub enum Guarded {
     /// The update was applied; its TRPO statistics, the algorithm's metrics, and the value fit
-    /// still to run where the update was asked to leave it (`overlap`).
+    /// still running where the update was asked to leave it running (`overlap`).
     Applied(
         TrpoStats,
         serde_json::Map<String, serde_json::Value>,
-        Option<ValueFit>,
+        Option<RunningFit>,
     ),
     /// Something non-finite appeared; every network is as before the update. Why, in words.
     RolledBack(String),
 }
 
 /// Rewards (training a discriminator where there is one) and one TRPO update, undone entirely
-/// if a reward, a loss or a parameter comes out non-finite. With `overlap` the value fit is
-/// not run but handed back ([`Trpo::policy_update`]); the value net is then checked when the
-/// fit is done ([`Learner`] keeps the net it had where the fit comes out non-finite).
+/// if a reward, a loss or a parameter comes out non-finite. With `overlap` the value fit runs
+/// on a thread of its own beside the policy step and is handed back still running
+/// ([`Trpo::begin_update`]); the caller checks the fitted net when it joins it (the
+/// [`Learner`] keeps the net it had where the fit comes out non-finite).
 pub fn guarded_update(
     trpo: &mut Trpo,
     algo: &mut Algo,
@@ -1426,7 +1417,7 @@ pub fn guarded_update(
     norm: &ObsNormalizer,
     rng: &mut StdRng,
     overlap: bool,
-) -> Guarded {
+) -> Result<Guarded, LearnerError> {
     let trpo_backup = trpo.clone();
     let gan_backup = algo.gan_state();
     let restore = |trpo: &mut Trpo, algo: &mut Algo, why: String| {
@@ -1436,35 +1427,49 @@ pub fn guarded_update(
     };
     let (rewards, metrics) = algo.rewards(batch, rng);
     if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
-        return restore(trpo, algo, format!("reward of row {i} is {}", rewards[i]));
+        return Ok(restore(
+            trpo,
+            algo,
+            format!("reward of row {i} is {}", rewards[i]),
+        ));
     }
     let (stats, fit) = if overlap {
-        let (stats, fit) = trpo.policy_update(batch, &rewards, norm, rng);
-        (stats, Some(fit))
+        let (step, fit) = trpo.begin_update(batch, &rewards, norm, rng);
+        let fit = fit.spawn(&trpo.value, &trpo.value_opt);
+        let policy = &mut trpo.policy;
+        (rayon::scope(|_| step.run(policy, batch)), Some(fit))
     } else {
         (trpo.update(batch, &rewards, norm, rng), None)
     };
     let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-    if !stats.kl.is_finite() || !stats.value_loss.is_finite() || !stats.surrogate_new.is_finite() {
-        return restore(
-            trpo,
-            algo,
-            format!(
-                "non-finite loss (kl {}, value {})",
-                stats.kl, stats.value_loss
-            ),
-        );
+    let why = if !stats.kl.is_finite()
+        || !stats.value_loss.is_finite()
+        || !stats.surrogate_new.is_finite()
+    {
+        Some(format!(
+            "non-finite loss (kl {}, value {})",
+            stats.kl, stats.value_loss
+        ))
+    } else if !finite(&trpo.policy.params()) || !finite(&trpo.value.params()) {
+        Some("non-finite network parameters".into())
+    } else {
+        None
+    };
+    match why {
+        Some(why) => {
+            // A fit of a rolled-back update is thrown away.
+            if let Some(f) = fit {
+                f.join().ok_or(LearnerError::ValueFitPanicked)?;
+            }
+            Ok(restore(trpo, algo, why))
+        }
+        None => Ok(Guarded::Applied(stats, metrics, fit)),
     }
-    if !finite(&trpo.policy.params()) || !finite(&trpo.value.params()) {
-        return restore(trpo, algo, "non-finite network parameters".into());
-    }
-    Guarded::Applied(stats, metrics, fit)
 }
 
-/// A value fit running on its own thread ([`Trpo::policy_update`]): it owns copies of the
-/// value net and its optimiser and hands them back, fitted, with its wall time.
-struct ValueFitThread {
-    handle: std::thread::JoinHandle<(Mlp, Adam, f64)>,
+/// The value fit in flight ([`Trpo::begin_update`]), and the checkpoint waiting for it.
+struct PendingFit {
+    thread: RunningFit,
     /// The checkpoint due after the update that started the fit, complete except for the
     /// value net and its optimiser, which the fit's result fills in before it is written.
     checkpoint: Option<Checkpoint>,
@@ -1676,7 +1681,8 @@ mod tests {
             &ObsNormalizer::identity(4),
             &mut rng,
             false,
-        );
+        )
+        .unwrap();
         match out {
             Guarded::RolledBack(why) => assert!(why.contains("row 7"), "{why}"),
             Guarded::Applied(..) => panic!("a NaN reward was trained on"),
@@ -1705,7 +1711,8 @@ mod tests {
             &ObsNormalizer::identity(4),
             &mut rng,
             false,
-        );
+        )
+        .unwrap();
         assert!(
             matches!(out, Guarded::RolledBack(_)),
             "overflowing update applied"
@@ -1720,7 +1727,8 @@ mod tests {
             &ObsNormalizer::identity(4),
             &mut rng,
             false,
-        );
+        )
+        .unwrap();
         assert!(matches!(out, Guarded::Applied(..)));
     }
 }

@@ -16,11 +16,13 @@
 //! its own random stream forked from the update's, so they can run in either of two schedules
 //! with the same arithmetic:
 //! * [`Trpo::update`]: side by side on rayon's pool (`rayon::join`), both done when it returns;
-//! * [`Trpo::policy_update`]: steps 1–6 now, step 7 handed back as a [`ValueFit`] to run
-//!   later, on another thread (the learner publishes the new policy first and fits V while the
-//!   actors collect the next batch: `[trpo] overlap_value_fit`). The next update's advantages
-//!   need the fitted V, so the learner finishes the fit before them and TRPO stays exactly
-//!   on-policy; a unit test checks both schedules give the same networks to the bit.
+//! * [`Trpo::begin_update`]: steps 1–3, then the policy step ([`PolicyStep`]) and the value fit
+//!   ([`ValueFit`]) as two jobs for the caller. The learner runs the fit as a job of its own
+//!   on rayon's pool ([`RunningFit`]) beside the policy step, publishes the new policy as soon as its
+//!   step is done, and lets the fit go on while the actors collect the next batch
+//!   (`[trpo] overlap_value_fit`). The next update's advantages need the fitted V, so the
+//!   learner waits for the fit before them and TRPO stays exactly on-policy; unit and
+//!   serial-run tests check both schedules give the same networks to the bit.
 
 use dail_common::config::{Config, TrpoConfig};
 use dail_common::nn::{dot, Adam, Mlp};
@@ -30,6 +32,8 @@ use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
 
 use crate::rollout::Batch;
 
@@ -167,52 +171,40 @@ impl Trpo {
         norm: &ObsNormalizer,
         rng: &mut impl Rng,
     ) -> TrpoStats {
-        let (mut stats, adv, fit, mut policy_rng) = self.advantages(batch, rewards, norm, rng);
+        let (step, fit) = self.begin_update(batch, rewards, norm, rng);
         // Steps 4–6 move the policy, step 7 the value net; given the advantages and returns
         // neither needs the other, so they run side by side (the actors are waiting for the
         // new weights anyway, and the cores are otherwise idle). Each draws from its own stream.
-        let ValueFit {
-            obs,
-            obs_dim,
-            returns,
-            rng: mut vf_rng,
-            cfg,
-        } = fit;
         let Self {
             policy,
             value,
             value_opt,
             ..
         } = self;
-        let ((), ()) = rayon::join(
-            || policy_step(policy, &cfg, batch, &obs, &adv, &mut stats, &mut policy_rng),
-            || fit_value(value, value_opt, &cfg, &obs, obs_dim, &returns, &mut vf_rng),
-        );
+        let (stats, ()) = rayon::join(|| step.run(policy, batch), || fit.run(value, value_opt));
         stats
     }
 
-    /// Steps 1–6 of [`Trpo::update`] (the policy moves; the value net does not) and step 7 as
-    /// a [`ValueFit`] for the caller to run, on `self.value` and `self.value_opt` or on copies
-    /// of them, before the next update. Same random draws, same arithmetic: running the fit
-    /// right away gives exactly what [`Trpo::update`] gives.
-    pub fn policy_update(
-        &mut self,
+    /// Steps 1–3 of [`Trpo::update`], and the rest as two independent jobs: the policy step
+    /// (4–6) and the value fit (7), each with its stream forked as [`Trpo::update`] forks it.
+    /// Running both, in any order or side by side, on `self.policy` and on `self.value` /
+    /// `self.value_opt` (or copies of them), gives exactly what [`Trpo::update`] gives.
+    pub fn begin_update(
+        &self,
         batch: &Batch,
         rewards: &[f32],
         norm: &ObsNormalizer,
         rng: &mut impl Rng,
-    ) -> (TrpoStats, ValueFit) {
-        let (mut stats, adv, fit, mut policy_rng) = self.advantages(batch, rewards, norm, rng);
-        policy_step(
-            &mut self.policy,
-            &fit.cfg,
-            batch,
-            &fit.obs,
-            &adv,
-            &mut stats,
-            &mut policy_rng,
-        );
-        (stats, fit)
+    ) -> (PolicyStep, ValueFit) {
+        let (stats, adv, fit, policy_rng) = self.advantages(batch, rewards, norm, rng);
+        let step = PolicyStep {
+            stats,
+            adv,
+            obs: Arc::clone(&fit.obs),
+            rng: policy_rng,
+            cfg: fit.cfg.clone(),
+        };
+        (step, fit)
     }
 
     /// Steps 1–3 and the two forked random streams: statistics so far, advantages, the value
@@ -259,7 +251,7 @@ impl Trpo {
         let mut fork = || StdRng::from_rng(&mut *rng).expect("StdRng seeds from any Rng");
         let (policy_rng, vf_rng) = (fork(), fork());
         let fit = ValueFit {
-            obs,
+            obs: Arc::new(obs),
             obs_dim: od,
             returns,
             rng: vf_rng,
@@ -269,11 +261,38 @@ impl Trpo {
     }
 }
 
+/// Steps 4–6 of one update ([`Trpo::begin_update`]): the advantages, the normalised
+/// observations and the step's own random stream.
+pub struct PolicyStep {
+    stats: TrpoStats,
+    adv: Vec<f32>,
+    obs: Arc<Vec<f32>>,
+    rng: StdRng,
+    cfg: TrpoConfig,
+}
+
+impl PolicyStep {
+    /// Moves `policy` by one trust-region step on `batch` (the batch [`Trpo::begin_update`]
+    /// was given); the update's statistics.
+    pub fn run(mut self, policy: &mut Policy, batch: &Batch) -> TrpoStats {
+        policy_step(
+            policy,
+            &self.cfg,
+            batch,
+            &self.obs,
+            &self.adv,
+            &mut self.stats,
+            &mut self.rng,
+        );
+        self.stats
+    }
+}
+
 /// Step 7 of one update, detached from it: the batch's normalised observations, the GAE
 /// returns and the fit's own random stream, owned, so it can run on another thread while the
-/// actors collect with the new policy ([`Trpo::policy_update`]).
+/// policy steps and the actors collect with the new policy ([`Trpo::begin_update`]).
 pub struct ValueFit {
-    obs: Vec<f32>,
+    obs: Arc<Vec<f32>>,
     obs_dim: usize,
     returns: Vec<f32>,
     rng: StdRng,
@@ -293,6 +312,38 @@ impl ValueFit {
             &self.returns,
             &mut self.rng,
         );
+    }
+
+    /// Starts the fit as a job on rayon's pool (its chunks split over the pool as in
+    /// [`Trpo::update`]), on copies of `value` and `value_opt`. Run the policy step inside the
+    /// pool too (`rayon::scope`), as [`Trpo::update`]'s `rayon::join` does: from a thread
+    /// outside it, every chunked call would pay a cross-thread hand-off.
+    pub fn spawn(self, value: &Mlp, value_opt: &Adam) -> RunningFit {
+        let (mut value, mut opt) = (value.clone(), value_opt.clone());
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        rayon::spawn(move || {
+            let t = Instant::now();
+            self.run(&mut value, &mut opt);
+            // The receiver is gone only if the learner dropped the fit; nothing to hand back.
+            let _ = tx.send((value, opt, t.elapsed().as_secs_f64()));
+        });
+        RunningFit { rx }
+    }
+}
+
+/// A [`ValueFit`] running on rayon's pool ([`ValueFit::spawn`]).
+pub struct RunningFit {
+    rx: std::sync::mpsc::Receiver<(Mlp, Adam, f64)>,
+}
+
+impl RunningFit {
+    /// Waits for the fit: the fitted value net, its optimiser and the fit's wall seconds;
+    /// `None` if the job died (a panic).
+    ///
+    /// Call it from outside rayon's pool (the learner's own thread): inside it, with every
+    /// worker waiting here, the fit would never run.
+    pub fn join(self) -> Option<(Mlp, Adam, f64)> {
+        self.rx.recv().ok()
     }
 }
 
@@ -525,10 +576,10 @@ mod tests {
         assert_eq!(adv, vec![2.0, 1.0, 2.0, 1.0]);
     }
 
-    /// The overlapped schedule (policy step now, value fit later on another thread) changes
-    /// when the fit runs, not what it computes.
+    /// The overlapped schedule (the value fit on a thread of its own beside the policy step,
+    /// joined whenever) changes when the fit runs, not what it computes.
     #[test]
-    fn policy_update_then_value_fit_is_update_to_the_bit() {
+    fn a_value_fit_on_its_own_thread_is_update_to_the_bit() {
         let cfg = Config::for_task("pendulum").unwrap();
         let spec = dail_common::env_spec::env_spec("Pendulum-v1").unwrap();
         let mut init = StdRng::seed_from_u64(3);
@@ -551,19 +602,14 @@ mod tests {
         let norm = ObsNormalizer::identity(3);
         for round in 0..3u64 {
             let sa = a.update(&bt, &rewards, &norm, &mut StdRng::seed_from_u64(round));
-            let (sb, fit) =
-                b.policy_update(&bt, &rewards, &norm, &mut StdRng::seed_from_u64(round));
-            let (mut v, mut o) = (b.value.clone(), b.value_opt.clone());
-            std::thread::spawn(move || {
-                fit.run(&mut v, &mut o);
-                (v, o)
-            })
-            .join()
-            .map(|(v, o)| {
-                b.value = v;
-                b.value_opt = o;
-            })
-            .unwrap();
+            let (step, fit) =
+                b.begin_update(&bt, &rewards, &norm, &mut StdRng::seed_from_u64(round));
+            let thread = fit.spawn(&b.value, &b.value_opt);
+            let sb = rayon::scope(|_| step.run(&mut b.policy, &bt));
+            let (v, o, secs) = thread.join().unwrap();
+            assert!(secs > 0.0);
+            b.value = v;
+            b.value_opt = o;
             assert_eq!(sa, sb, "round {round}");
             assert!(sa.kl > 0.0, "the policy moved in round {round}");
             assert_eq!(a.policy.params(), b.policy.params(), "round {round}");

@@ -33,6 +33,9 @@
 //! `dm_control/cartpole-swingup-v0` and `dm_control/acrobot-swingup-v0` (the ids Gymnasium
 //! registers through Shimmy) run on the same MuJoCo and match dm_control 1.0.50 (see [`dmc`]);
 //! [`make_env`] builds them too. What the MuJoCo envs share is in `env/mujoco.rs`.
+//!
+//! [`synthetic::Synthetic`] has any of these environments' shapes and no physics: benchmarks
+//! use it to measure everything but the environment (`[actor] synthetic_env`).
 
 pub mod acrobot;
 pub mod adroit;
@@ -41,6 +44,7 @@ pub mod dmc;
 mod mujoco;
 pub mod pendulum;
 pub mod replay;
+pub mod synthetic;
 
 use rand::rngs::StdRng;
 

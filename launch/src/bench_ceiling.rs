@@ -1,0 +1,123 @@
+//! `dail bench`'s `learner/ceiling/<task>` (issue 18): the env steps per second one learner
+//! can train on when its actors cost nothing, which is how many actors it can serve.
+//!
+//! Each measurement is a real run, `dail train --task <task> --algo const-reward --actors 2`,
+//! whose actors step [`dail_actor::env::synthetic::Synthetic`] stand-ins (`[actor]
+//! synthetic_env`: the task's shapes, no physics), so fragments arrive as fast as the learner
+//! takes them, through the same processes, services, quotas and updates as training. The rate
+//! is `env_steps_trained` over `wall_s` between the third and the last update's record
+//! (start-up, the first batches and the final evaluation left out), with the value fit beside
+//! the policy step (`overlap_value_fit = false`, the schedule before issue 18) and overlapped
+//! with collection (`true`), alternated `REPS` times in one call so both see the same load.
+//! Each line also gives the medians of the update's parts as the learner logs them.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+
+/// Task shapes measured: Door (8,000 rows of 39 observations, 28 actions), a dm_control
+/// swing-up (8,000 rows of 5 and 1), and the classic-control batch sizes (Pendulum 2,048,
+/// CartPole 1,024 rows).
+const TASKS: [&str; 4] = ["door", "dmc-cartpole", "pendulum", "cartpole"];
+/// Updates per run; the rate is measured over all but the first two.
+const UPDATES: u64 = 14;
+/// Alternations of the two schedules.
+const REPS: usize = 2;
+/// Actor processes feeding the learner.
+const ACTORS: usize = 2;
+
+/// Runs the ceiling benchmark for every task whose line name `wanted` accepts.
+pub fn run(wanted: &dyn Fn(&str) -> bool) -> Result<()> {
+    for task in TASKS {
+        let name = format!("learner/ceiling/{task}");
+        if !wanted(&name) {
+            continue;
+        }
+        let rows = dail_common::config::Config::for_task(task)?
+            .trpo
+            .batch_steps;
+        let scratch = tempfile::tempdir().context("a scratch directory for the runs")?;
+        let mut by_mode: [Vec<Value>; 2] = [vec![], vec![]];
+        for rep in 0..REPS {
+            for (m, overlap) in [false, true].into_iter().enumerate() {
+                let dir = scratch.path().join(format!("{overlap}-{rep}"));
+                by_mode[m].push(one_run(task, rows, overlap, &dir)?);
+            }
+        }
+        let rate = |runs: &[Value]| -> Vec<f64> {
+            runs.iter()
+                .map(|r| r["steps_per_s"].as_f64().unwrap_or(f64::NAN))
+                .collect()
+        };
+        for (m, overlap) in [false, true].into_iter().enumerate() {
+            println!(
+                "{}",
+                json!({"bench": name, "rows_per_update": rows, "actors": ACTORS,
+                       "overlap_value_fit": overlap, "steps_per_s": rate(&by_mode[m]),
+                       "runs": by_mode[m]})
+            );
+        }
+        let (before, after) = (rate(&by_mode[0]), rate(&by_mode[1]));
+        let ratios: Vec<f64> = after.iter().zip(&before).map(|(a, b)| a / b).collect();
+        println!(
+            "{}",
+            json!({"bench": format!("{name}/ratio"), "overlapped_over_serial": ratios})
+        );
+    }
+    Ok(())
+}
+
+/// One synthetic-actor run; its rate and the medians of its update parts.
+fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Result<Value> {
+    std::fs::create_dir_all(dir)?;
+    let cfg = dir.join("bench.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "task = \"{task}\"\nalgo = \"const-reward\"\nactors = {ACTORS}\nseed = 0\n\
+             [actor]\nsynthetic_env = true\n\
+             [run]\ntotal_env_steps = {}\neval_every_steps = 0\nfinal_eval_episodes = 1\n\
+             checkpoint_every_updates = 0\n\
+             [trpo]\noverlap_value_fit = {overlap}\n",
+            rows as u64 * UPDATES
+        ),
+    )?;
+    let out_dir = dir.join("run");
+    let out = std::process::Command::new(std::env::current_exe()?)
+        .args(["train", "--quiet", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .context("running dail train for the ceiling benchmark")?;
+    if !out.status.success() {
+        bail!(
+            "the ceiling run of {task} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let text = std::fs::read_to_string(out_dir.join("metrics.jsonl"))?;
+    let recs: Vec<Value> = text
+        .lines()
+        .map(serde_json::from_str)
+        .collect::<Result<_, _>>()?;
+    if recs.len() < 4 {
+        bail!("{task}: {} update records, too few to time", recs.len());
+    }
+    let (a, b) = (&recs[2], &recs[recs.len() - 1]);
+    let f = |r: &Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    let steps = f(b, "env_steps_trained") - f(a, "env_steps_trained");
+    let secs = f(b, "wall_s") - f(a, "wall_s");
+    let median = |k: &str| {
+        let mut v: Vec<f64> = recs[2..].iter().filter_map(|r| r[k].as_f64()).collect();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    Ok(json!({
+        "steps_per_s": steps / secs,
+        "update_s": median("perf/update_s"),
+        "value_fit_s": median("perf/value_fit_s"),
+        "value_fit_wait_s": median("perf/value_fit_wait_s"),
+    }))
+}
