@@ -10,6 +10,8 @@
 //!   ([`crate::bench_learner`]);
 //! - `learner/ceiling/<task>`: env steps per second one learner trains on when its actors cost
 //!   nothing, with and without the value fit overlapped ([`crate::bench_ceiling`]);
+//! - `scaling/door`: the scaling model (steps/s for 1–64 actors from measured parts), checked
+//!   against real 1- and 2-actor Door runs ([`crate::scaling`]; `--plot FILE` draws it);
 //! - `transport/ingest`: transitions per second the learner receives over iceoryx2 from
 //!   publisher processes that write rows straight into loaned samples;
 //! - `transport/round_trip`: the learner publishes a weights sample (a CartPole policy's
@@ -63,6 +65,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
     }
     crate::bench_learner::run(secs, &wanted)?;
     crate::bench_ceiling::run(&wanted)?;
+    crate::scaling::run(secs, &wanted, a.plot.as_deref())?;
     for p in [1usize, 2]
         .into_iter()
         .filter(|_| wanted("transport/ingest"))
@@ -208,7 +211,7 @@ fn env_steps_per_s(id: &str, secs: f64) -> Result<(f64, f64)> {
     Ok((steps as f64 / wall, steps as f64 / cpu))
 }
 
-fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {
+pub(crate) fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> {
     let task = dail_common::config::TASKS
         .iter()
         .find(|t| t.learner_env == id)

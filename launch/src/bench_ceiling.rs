@@ -69,7 +69,7 @@ pub fn run(wanted: &dyn Fn(&str) -> bool) -> Result<()> {
 }
 
 /// One synthetic-actor run; its rate and the medians of its update parts.
-fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Result<Value> {
+pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Result<Value> {
     std::fs::create_dir_all(dir)?;
     let cfg = dir.join("bench.toml");
     std::fs::write(
@@ -97,27 +97,42 @@ fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Result<Value> 
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let text = std::fs::read_to_string(out_dir.join("metrics.jsonl"))?;
-    let recs: Vec<Value> = text
-        .lines()
-        .map(serde_json::from_str)
-        .collect::<Result<_, _>>()?;
-    if recs.len() < 4 {
-        bail!("{task}: {} update records, too few to time", recs.len());
-    }
-    let (a, b) = (&recs[2], &recs[recs.len() - 1]);
-    let f = |r: &Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-    let steps = f(b, "env_steps_trained") - f(a, "env_steps_trained");
-    let secs = f(b, "wall_s") - f(a, "wall_s");
+    let recs = records(&out_dir)?;
     let median = |k: &str| {
         let mut v: Vec<f64> = recs[2..].iter().filter_map(|r| r[k].as_f64()).collect();
         v.sort_by(f64::total_cmp);
         v.get(v.len() / 2).copied()
     };
     Ok(json!({
-        "steps_per_s": steps / secs,
+        "steps_per_s": steady_rate(&out_dir)?,
         "update_s": median("perf/update_s"),
         "value_fit_s": median("perf/value_fit_s"),
         "value_fit_wait_s": median("perf/value_fit_wait_s"),
     }))
+}
+
+/// A run's update records (`metrics.jsonl`); at least four, or an error.
+fn records(run: &Path) -> Result<Vec<Value>> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl"))?;
+    let recs: Vec<Value> = text
+        .lines()
+        .map(serde_json::from_str)
+        .collect::<Result<_, _>>()?;
+    if recs.len() < 4 {
+        bail!(
+            "{}: {} update records, too few to time",
+            run.display(),
+            recs.len()
+        );
+    }
+    Ok(recs)
+}
+
+/// Env steps trained per second between a run's third and last update records: start-up,
+/// the first batches and the final evaluation left out.
+pub(crate) fn steady_rate(run: &Path) -> Result<f64> {
+    let recs = records(run)?;
+    let (a, b) = (&recs[2], &recs[recs.len() - 1]);
+    let f = |r: &Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    Ok((f(b, "env_steps_trained") - f(a, "env_steps_trained")) / (f(b, "wall_s") - f(a, "wall_s")))
 }

@@ -382,6 +382,9 @@ pub struct BenchArgs {
     /// the learner; the env and rollout benchmarks are single-threaded either way.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// `scaling/door`: also draw the model's curve and the measured points into this PNG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
 }
 
 /// Arguments of the internal bench publisher.

@@ -16,6 +16,7 @@ mod plot;
 mod progress;
 mod report;
 mod run_dir;
+mod scaling;
 mod serial;
 mod supervisor;
 

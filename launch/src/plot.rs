@@ -28,7 +28,7 @@ pub const CURVES_SIZE: (u32, u32) = (1280, 480);
 pub const TRACE_SIZE: (u32, u32) = (1280, 800);
 
 /// Matplotlib's `tab10`, so that the plots look like the ones readers know.
-const PALETTE: [RGBColor; 10] = [
+pub(crate) const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -41,9 +41,9 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(23, 190, 207),
 ];
 
-type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
+pub(crate) type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let _ = plotters::style::register_font(
@@ -391,7 +391,11 @@ pub fn curves(groups: &[Group], title: &str, out: &Path) -> Result<()> {
 
 /// Draws into an RGB buffer and writes it as a PNG (best compression: the bands' blended
 /// colours make the default encoding several times larger), atomically.
-fn render(out: &Path, size: (u32, u32), draw: impl FnOnce(&mut [u8]) -> DrawResult) -> Result<()> {
+pub(crate) fn render(
+    out: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&mut [u8]) -> DrawResult,
+) -> Result<()> {
     let mut buf = vec![255u8; size.0 as usize * size.1 as usize * 3];
     draw(&mut buf).map_err(|e| anyhow!("{}: {e}", out.display()))?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
