@@ -83,20 +83,7 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
             rows as u64 * UPDATES
         ),
     )?;
-    let out_dir = dir.join("run");
-    let out = std::process::Command::new(std::env::current_exe()?)
-        .args(["train", "--quiet", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&out_dir)
-        .output()
-        .context("running dail train for the ceiling benchmark")?;
-    if !out.status.success() {
-        bail!(
-            "the ceiling run of {task} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
+    let out_dir = train(&cfg, dir)?;
     let recs = records(&out_dir)?;
     let median = |k: &str| {
         let mut v: Vec<f64> = recs[2..].iter().filter_map(|r| r[k].as_f64()).collect();
@@ -109,6 +96,26 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
         "value_fit_s": median("perf/value_fit_s"),
         "value_fit_wait_s": median("perf/value_fit_wait_s"),
     }))
+}
+
+/// Runs `dail train --quiet --config cfg` into `dir/run` as a child process; that run dir.
+pub(crate) fn train(cfg: &Path, dir: &Path) -> Result<std::path::PathBuf> {
+    let run = dir.join("run");
+    let out = std::process::Command::new(std::env::current_exe()?)
+        .args(["train", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .context("running dail train for a benchmark")?;
+    if !out.status.success() {
+        bail!(
+            "the benchmark run of {} failed: {}",
+            cfg.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(run)
 }
 
 /// A run's update records (`metrics.jsonl`); at least four, or an error.

@@ -24,7 +24,7 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use plotters::prelude::*;
 use serde_json::{json, Value};
 
@@ -168,20 +168,7 @@ fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<(f64, f64)> {
              checkpoint_every_updates = 0\n[trpo]\noverlap_value_fit = {overlap}\n"
         ),
     )?;
-    let run = dir.join("run");
-    let out = std::process::Command::new(std::env::current_exe()?)
-        .args(["train", "--quiet", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .context("running dail train for the scaling benchmark")?;
-    if !out.status.success() {
-        bail!(
-            "the Door scaling run failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
+    let run = crate::bench_ceiling::train(&cfg, dir)?;
     let steady = crate::bench_ceiling::steady_rate(&run)?;
     let s: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json"))?)?;
     let whole = s["env_steps"].as_f64().unwrap_or(f64::NAN)
