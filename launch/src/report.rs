@@ -667,6 +667,58 @@ fn row_or_learner_domain<'a>(rows: &'a Rows, task: &str, label: &str) -> Option<
         })
 }
 
+/// The committed reports' `results.json`, compiled in: what [`reference`] compares a run with.
+const COMMITTED: [(&str, &str); 3] = [
+    (
+        "reports/low-dim",
+        include_str!("../../reports/low-dim/results.json"),
+    ),
+    (
+        "reports/dmc",
+        include_str!("../../reports/dmc/results.json"),
+    ),
+    (
+        "reports/adroit",
+        include_str!("../../reports/adroit/results.json"),
+    ),
+];
+
+/// One line that puts a run's final evaluation beside the committed report's controls for
+/// its task (the best of const ±1 and random, and same-domain TRPO, as the margin table takes
+/// them) and gives the run's imitation margin; `None` for a task no committed report has.
+pub fn reference(task: &str, eval_mean: f64) -> Option<String> {
+    COMMITTED.iter().find_map(|(dir, text)| {
+        let v: serde_json::Value = serde_json::from_str(text).ok()?;
+        let rows: Rows = v["results"]
+            .as_array()?
+            .iter()
+            .filter_map(|r| {
+                let key = (
+                    r["task"].as_str()?.to_string(),
+                    r["method"].as_str()?.to_string(),
+                );
+                Some((key, Row::from_json(r)?))
+            })
+            .collect();
+        let row = |label: &str| row_or_learner_domain(&rows, task, label);
+        let controls: Vec<(&str, Option<f64>)> = margin::CONTROLS
+            .iter()
+            .map(|&c| (c, row(c).map(|r| r.mean)))
+            .collect();
+        let b = margin::Baselines::new(&controls, row("trpo").map(|r| r.mean))?;
+        let (best, trpo) = (row(b.best_control.0)?, row("trpo")?);
+        let margin = b.margin(eval_mean).map_or_else(
+            || "no margin (TRPO does not beat the best control there)".to_string(),
+            |m| format!("imitation margin of this run {m:.2}"),
+        );
+        Some(format!(
+            "beside {dir} (5 seeds × 100 episodes): best control {} {:.2} ± {:.2}, same-domain \
+             TRPO {:.2} ± {:.2}; {margin}",
+            b.best_control.0, best.mean, best.std, trpo.mean, trpo.std
+        ))
+    })
+}
+
 /// The imitation-margin table: per task, each imitation method's
 /// `(method − best control) / (same-domain TRPO − best control)` ([`margin`]), with the best
 /// control and TRPO named.
@@ -740,6 +792,20 @@ fn margins(md: &mut String, tasks: &[String], methods: &[Method], rows: &Rows) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run is put beside the committed report's controls of its task, the learner
+    /// domain's single-domain rows standing in where the pair has none of its own.
+    #[test]
+    fn a_run_is_put_beside_its_tasks_controls() {
+        let line = reference("dmc-pendulum-acrobot", 38.03).expect("reports/dmc has the task");
+        assert!(line.contains("reports/dmc"), "{line}");
+        assert!(line.contains("best control const+1 9.03"), "{line}");
+        assert!(line.contains("TRPO 34.78"), "{line}");
+        assert!(line.contains("imitation margin of this run 1.13"), "{line}");
+        let line = reference("pendulum-cartpole", 500.0).expect("reports/low-dim has the task");
+        assert!(line.contains("no margin"), "{line}");
+        assert_eq!(reference("no-such-task", 0.0), None);
+    }
 
     #[test]
     fn cells_show_what_the_paper_gives() {

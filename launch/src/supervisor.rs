@@ -633,6 +633,9 @@ fn print_summary(summary: &Summary, quiet: bool) -> Result<()> {
         summary.env_steps_trained,
         summary.wall_seconds
     ));
+    if let Some(line) = crate::report::reference(&summary.task, summary.eval_mean) {
+        eprint(&format!("dail: {line}"));
+    }
     Ok(())
 }
 

@@ -100,3 +100,35 @@ fn every_config_file_loads() {
         );
     }
 }
+
+/// `examples/gwil-fused.toml`, the README's first command's config, resolves to GWIL with
+/// fused GW on the task's link angles.
+#[test]
+fn the_readme_example_config_resolves_to_fused_gwil() {
+    let path = configs_dir().join("../examples/gwil-fused.toml");
+    let out = run_dail(
+        &[
+            "train",
+            "--task",
+            "dmc-pendulum-acrobot",
+            "--config",
+            path.to_str().unwrap(),
+            "--dry-run",
+        ],
+        Duration::from_secs(30),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let cfg: toml::Value = toml::from_str(&String::from_utf8_lossy(&out.stdout)).unwrap();
+    assert_eq!(cfg["algo"].as_str(), Some("gwil"));
+    assert_eq!(cfg["gwil"]["fused_alpha"].as_float(), Some(0.5));
+    let coords = |k: &str| -> Vec<i64> {
+        cfg["gwil"][k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_integer().unwrap())
+            .collect()
+    };
+    assert_eq!(coords("fused_expert_coords"), vec![0, 1, 0, 1]);
+    assert_eq!(coords("fused_learner_coords"), vec![2, 0, 3, 1]);
+}
