@@ -428,18 +428,7 @@ fn overlapped_value_fit_changes_the_schedule_not_the_numbers() {
             ),
         );
         let run = sub.join("run");
-        let out = run_dail(
-            &[
-                "train",
-                "--config",
-                cfg.to_str().unwrap(),
-                "--serial",
-                "--out",
-                run.to_str().unwrap(),
-            ],
-            Duration::from_secs(300),
-        );
-        assert!(out.status.success(), "{}", show(&out));
+        train_serial(&cfg, &run);
         runs.push(run);
     }
     let records = |run: &std::path::Path| -> Vec<serde_json::Value> {
@@ -621,18 +610,7 @@ fn assert_serial_resume_is_bit_exact(
     let dir = scratch(name);
     let cfg = write_config(&dir, cfg_text);
     let full = dir.join("full");
-    let out = run_dail(
-        &[
-            "train",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--serial",
-            "--out",
-            full.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.status.success(), "{}", show(&out));
+    train_serial(&cfg, &full);
     // The interrupted twin: the same run as it stood right after checkpoint `cut`.
     let cut_dir = dir.join("cut");
     std::fs::create_dir_all(cut_dir.join("checkpoints")).unwrap();
@@ -667,4 +645,20 @@ fn assert_serial_resume_is_bit_exact(
     );
     assert_eq!(sa["eval_mean"], sb["eval_mean"]);
     full
+}
+
+/// `dail train --config CFG --serial --out RUN`, which must succeed.
+fn train_serial(cfg: &std::path::Path, run: &std::path::Path) {
+    let out = run_dail(
+        &[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--serial",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
 }
