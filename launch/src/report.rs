@@ -667,7 +667,7 @@ fn row_or_learner_domain<'a>(rows: &'a Rows, task: &str, label: &str) -> Option<
         })
 }
 
-/// The committed reports' `results.json`, compiled in: what [`reference`] compares a run with.
+/// The committed reports' `results.json`, compiled in: what [`reference_line`] compares a run with.
 const COMMITTED: [(&str, &str); 3] = [
     (
         "reports/low-dim",
@@ -686,7 +686,7 @@ const COMMITTED: [(&str, &str); 3] = [
 /// One line that puts a run's final evaluation beside the committed report's controls for
 /// its task (the best of const ±1 and random, and same-domain TRPO, as the margin table takes
 /// them) and gives the run's imitation margin; `None` for a task no committed report has.
-pub fn reference(task: &str, eval_mean: f64) -> Option<String> {
+pub fn reference_line(task: &str, eval_mean: f64) -> Option<String> {
     COMMITTED.iter().find_map(|(dir, text)| {
         let v: serde_json::Value = serde_json::from_str(text).ok()?;
         let rows: Rows = v["results"]
@@ -797,14 +797,15 @@ mod tests {
     /// domain's single-domain rows standing in where the pair has none of its own.
     #[test]
     fn a_run_is_put_beside_its_tasks_controls() {
-        let line = reference("dmc-pendulum-acrobot", 38.03).expect("reports/dmc has the task");
+        let line = reference_line("dmc-pendulum-acrobot", 38.03).expect("reports/dmc has the task");
         assert!(line.contains("reports/dmc"), "{line}");
         assert!(line.contains("best control const+1 9.03"), "{line}");
         assert!(line.contains("TRPO 34.78"), "{line}");
         assert!(line.contains("imitation margin of this run 1.13"), "{line}");
-        let line = reference("pendulum-cartpole", 500.0).expect("reports/low-dim has the task");
+        let line =
+            reference_line("pendulum-cartpole", 500.0).expect("reports/low-dim has the task");
         assert!(line.contains("no margin"), "{line}");
-        assert_eq!(reference("no-such-task", 0.0), None);
+        assert_eq!(reference_line("no-such-task", 0.0), None);
     }
 
     #[test]

@@ -633,7 +633,7 @@ fn print_summary(summary: &Summary, quiet: bool) -> Result<()> {
         summary.env_steps_trained,
         summary.wall_seconds
     ));
-    if let Some(line) = crate::report::reference(&summary.task, summary.eval_mean) {
+    if let Some(line) = crate::report::reference_line(&summary.task, summary.eval_mean) {
         eprint(&format!("dail: {line}"));
     }
     Ok(())

@@ -1407,7 +1407,7 @@ pub enum Guarded {
 
 /// Rewards (training a discriminator where there is one) and one TRPO update, undone entirely
 /// if a reward, a loss or a parameter comes out non-finite. With `overlap` the value fit runs
-/// on a thread of its own beside the policy step and is handed back still running
+/// as a job of its own on rayon's pool beside the policy step and is handed back still running
 /// ([`Trpo::begin_update`]); the caller checks the fitted net when it joins it (the
 /// [`Learner`] keeps the net it had where the fit comes out non-finite).
 pub fn guarded_update(
@@ -1697,27 +1697,31 @@ mod tests {
         );
     }
 
-    /// A huge observation that overflows the value fit to Inf is caught after the update.
+    /// A huge observation that overflows the value fit to Inf is caught after the update, in
+    /// either schedule (the overlapped one waits for its fit and throws it away).
     #[test]
     fn non_finite_parameters_roll_the_update_back() {
-        let (mut trpo, mut b) = setup();
-        b.env_rewards.iter_mut().for_each(|r| *r = f32::MAX);
-        let before = trpo.policy.params();
+        for overlap in [false, true] {
+            let (mut trpo, mut b) = setup();
+            b.env_rewards.iter_mut().for_each(|r| *r = f32::MAX);
+            let before = (trpo.policy.params(), trpo.value.params());
+            let mut rng = StdRng::seed_from_u64(1);
+            let out = guarded_update(
+                &mut trpo,
+                &mut Algo::Trpo,
+                &b,
+                &ObsNormalizer::identity(4),
+                &mut rng,
+                overlap,
+            )
+            .unwrap();
+            assert!(
+                matches!(out, Guarded::RolledBack(_)),
+                "overflowing update applied (overlap {overlap})"
+            );
+            assert_eq!(before, (trpo.policy.params(), trpo.value.params()));
+        }
         let mut rng = StdRng::seed_from_u64(1);
-        let out = guarded_update(
-            &mut trpo,
-            &mut Algo::Trpo,
-            &b,
-            &ObsNormalizer::identity(4),
-            &mut rng,
-            false,
-        )
-        .unwrap();
-        assert!(
-            matches!(out, Guarded::RolledBack(_)),
-            "overflowing update applied"
-        );
-        assert_eq!(before, trpo.policy.params());
         // A sane batch still updates.
         let (mut trpo, b) = setup();
         let out = guarded_update(
