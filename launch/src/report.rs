@@ -8,10 +8,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use dail_learner::run_files::{read_json, Summary, SUMMARY_FILE};
+use dail_learner::learner::CHECKPOINT_DIR;
+use dail_learner::run_files::{read_json, Summary, CONFIG_FILE, SUMMARY_FILE};
 use serde_json::json;
 
-use crate::cli::{ReportArgs, TrainArgs};
+use crate::cli::{ReportArgs, ResumeArgs, TrainArgs};
 use crate::margin;
 use crate::plot::{Group, RunData};
 
@@ -323,6 +324,14 @@ fn run_dir(out: &Path, task: &str, m: &Method, seed: u64) -> PathBuf {
     out.join("runs").join(format!("{task}-{}-s{seed}", m.label))
 }
 
+/// Whether `dir` holds a run that started and was cut off: its config and a checkpoint, no
+/// summary.
+fn interrupted(dir: &Path) -> bool {
+    !dir.join(SUMMARY_FILE).is_file()
+        && dir.join(CONFIG_FILE).is_file()
+        && dail_common::checkpoint::list(&dir.join(CHECKPOINT_DIR)).is_ok_and(|l| !l.is_empty())
+}
+
 /// `dail report`.
 pub fn report(a: ReportArgs) -> Result<()> {
     let tasks: Vec<String> = if a.tasks.is_empty() {
@@ -363,6 +372,21 @@ pub fn report(a: ReportArgs) -> Result<()> {
             }
             for seed in &a.seeds {
                 let dir = run_dir(&a.out, task, m, *seed);
+                if !dir.join(SUMMARY_FILE).is_file() && !a.collect_only && interrupted(&dir) {
+                    // A run cut off (a crash, a stop) goes on from its newest checkpoint.
+                    eprintln!(
+                        "dail report: {task} {} seed {seed}: resuming the interrupted run",
+                        m.label
+                    );
+                    crate::supervisor::resume(ResumeArgs {
+                        run: dir.clone(),
+                        actors: Some(a.actors),
+                        total_steps: None,
+                        serial: false,
+                        quiet: false,
+                    })
+                    .with_context(|| format!("{task} {} seed {seed}: resuming", m.label))?;
+                }
                 if !dir.join(SUMMARY_FILE).is_file() {
                     if a.collect_only {
                         continue;

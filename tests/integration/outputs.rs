@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use dail_tests::{read_json, run_dail, scratch, show, write_config};
+use dail_tests::{read_json, run_dail, scratch, show, train_ok, write_config};
 
 /// Width, height, number of distinct colours and the fraction of pixels that are not the
 /// background (the top-left pixel) of a PNG.
@@ -219,6 +219,62 @@ fn eval_writes_markdown_and_json() {
         md.contains("| cartpole | trpo | 0 | 7 | ") && md.contains(&mean),
         "{md}"
     );
+}
+
+/// A report run that was cut off (its summary missing, its checkpoints there) resumes from
+/// its newest checkpoint instead of starting again: the run ends with the updates it was
+/// configured for, its metrics go on from the checkpoint, and the report counts it.
+#[test]
+fn report_resumes_an_interrupted_run() {
+    let dir = scratch("outputs-report-resume");
+    let runs = dir.join("report").join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let cfg = write_config(
+        &dir,
+        "task = \"cartpole\"\nactors = 2\n[run]\ntotal_env_steps = 4096\n\
+         target_return = 1000.0\ncheckpoint_every_updates = 2\nfinal_eval_episodes = 5\n",
+    );
+    let run = runs.join("cartpole-trpo-s0");
+    train_ok(&cfg, &run, Duration::from_secs(300));
+    // Cut off after update 2: no summary, no later checkpoint, the records of updates 1-2.
+    std::fs::remove_file(run.join("summary.json")).unwrap();
+    std::fs::remove_file(run.join("checkpoints").join("ckpt-00000004.safetensors")).unwrap();
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let kept: Vec<&str> = metrics.lines().take(2).collect();
+    std::fs::write(run.join("metrics.jsonl"), kept.join("\n") + "\n").unwrap();
+    let report = dir.join("report");
+    let out = run_dail(
+        &[
+            "report",
+            "--tasks",
+            "cartpole",
+            "--methods",
+            "trpo",
+            "--seeds",
+            "0",
+            "--out",
+            report.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.status.success(), "{}", show(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("resuming the interrupted run"), "{stderr}");
+    let s = read_json(&run.join("summary.json"));
+    assert_eq!(s["updates"], 4, "{s}");
+    assert_eq!(s["env_steps_trained"], 4096, "{s}");
+    let updates: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["update"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(updates, vec![1, 2, 3, 4], "trained again from the start");
+    let r = read_json(&report.join("results.json"));
+    assert_eq!(r["results"][0]["per_seed_mean"][0], s["eval_mean"]);
 }
 
 /// `dail report --collect-only` regenerates `report.md`, `results.json` and the learning-curve
