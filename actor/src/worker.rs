@@ -655,6 +655,8 @@ impl<S: Service> ActorWorker<S> {
             policy_version: self.version.unwrap_or(u64::MAX),
             env_steps: self.stats.env_steps,
             fragments_sent: self.stats.fragments_sent,
+            learner_epoch: self.epoch,
+            reserved: 0,
         })?;
         self.stats.transport += t0.elapsed();
         self.last_heartbeat = Some(Instant::now());

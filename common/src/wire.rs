@@ -11,7 +11,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of every message layout below. Bump on any change.
-pub const LAYOUT_VERSION: u32 = 4;
+pub const LAYOUT_VERSION: u32 = 5;
 
 /// Header of a rollout fragment; the payload is `n_envs * n_steps` rows of [`RowLayout::stride`]
 /// floats, env-major (row `k * n_steps + t` is step `t` of env copy `k`).
@@ -223,8 +223,13 @@ pub struct Heartbeat {
     pub policy_version: u64,
     /// Environment steps taken so far.
     pub env_steps: u64,
-    /// Fragments sent so far.
+    /// Fragments sent so far (its next fragment's `seq`): with `state` Waiting at the current
+    /// version, the learner knows how many of them should have arrived.
     pub fragments_sent: u64,
+    /// [`WeightsHeader::learner_epoch`] of the weights the actor holds.
+    pub learner_epoch: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// What an actor is doing, as reported in its heartbeat.

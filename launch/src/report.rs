@@ -407,6 +407,9 @@ pub fn report(a: ReportArgs) -> Result<()> {
                         serial: false,
                         quiet: false,
                         dry_run: false,
+                        listen: None,
+                        local_actors: None,
+                        domain: None,
                     })
                     .with_context(|| format!("{task} {} seed {seed}", m.label))?;
                 }
@@ -861,6 +864,10 @@ mod tests {
             stale_fragments: 0,
             rejected_fragments: 0,
             lost_fragments: 0,
+            actor_joins: None,
+            actors_dropped: None,
+            weights_republished: None,
+            incomplete_quotas: None,
             learner_peak_rss_mib: None,
             final_eval_seconds: None,
         }

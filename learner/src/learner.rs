@@ -54,6 +54,13 @@ struct ActorInfo {
     done_version: Option<u64>,
     next_seq: Option<u64>,
     env_steps: u64,
+    /// Since when its heartbeats say it finished the current version's quota while some of
+    /// the fragments it counts have not arrived (in flight, or lost with a bridge), for which
+    /// (version, fragments sent).
+    missing_since: Option<((u64, u64), Instant)>,
+    /// Since when (or since the last republication) its heartbeats say it waits with other
+    /// weights (version, epoch) than the current ones.
+    behind_since: Option<((u64, u32), Instant)>,
 }
 
 impl ActorInfo {
@@ -63,6 +70,8 @@ impl ActorInfo {
             done_version: None,
             next_seq: None,
             env_steps: 0,
+            missing_since: None,
+            behind_since: None,
         }
     }
 }
@@ -89,6 +98,14 @@ struct Counters {
     lost_fragments: u64,
     surplus_fragments: u64,
     skipped_updates: u64,
+    /// Actors that joined (first heartbeat), rejoins included.
+    actor_joins: u64,
+    /// Actors dropped after the heartbeat timeout.
+    actors_dropped: u64,
+    /// Weights samples published again for actors joining from another host.
+    weights_republished: u64,
+    /// Quotas closed without their last fragments (lost on the way).
+    incomplete_quotas: u64,
 }
 
 /// Why the learner asked for an evaluation, and what waits for its result.
@@ -180,6 +197,10 @@ pub struct Learner<S: Service> {
     final_eval: Option<(EvalResult, f64)>,
     /// The highest version whose weights were published in this incarnation.
     published: Option<u64>,
+    /// The last weights sample (header and payload), kept on a learner host with a bridge:
+    /// iceoryx2's history does not cross hosts, so an actor joining from another host gets it
+    /// republished when its first heartbeat arrives.
+    last_weights: Option<(WeightsHeader, Vec<f32>)>,
     /// The last update's value fit, running while the actors collect (`[trpo]
     /// overlap_value_fit`); finished before anything reads the value net.
     value_fit: Option<PendingFit>,
@@ -287,6 +308,7 @@ impl<S: Service> Learner<S> {
             stopping: false,
             final_eval: None,
             published: None,
+            last_weights: None,
             value_fit: None,
             value_fit_times: None,
             discarded_value_fits: 0,
@@ -359,11 +381,34 @@ impl<S: Service> Learner<S> {
         };
         let params = self.trpo.policy.params();
         let norm = &self.norm;
+        let keep = self.keeps_last_weights();
+        let mut kept = None;
         self.ports.publish_weights(header, n + 2 * od, |p| {
             p[..n].copy_from_slice(&params);
             norm.write_to(&mut p[n..]);
+            if keep {
+                kept = Some(p.to_vec());
+            }
         })?;
+        self.last_weights = kept.map(|p| (header, p));
         self.published = Some(self.version);
+        Ok(())
+    }
+
+    /// Whether this learner serves actors on other hosts (`transport.listen`).
+    fn keeps_last_weights(&self) -> bool {
+        !self.cfg.transport.listen.is_empty()
+    }
+
+    /// Publishes the last weights sample again (for actors that joined from another host,
+    /// where the history sample does not reach). The actors that have it ignore it: its
+    /// version is not newer.
+    fn republish_last_weights(&mut self) -> Result<(), LearnerError> {
+        if let Some((header, payload)) = &self.last_weights {
+            self.ports
+                .publish_weights(*header, payload.len(), |p| p.copy_from_slice(payload))?;
+            self.counters.weights_republished += 1;
+        }
         Ok(())
     }
 
@@ -387,6 +432,9 @@ impl<S: Service> Learner<S> {
         };
         self.ports
             .publish_weights(header, flat.len(), |p| p.copy_from_slice(flat))?;
+        if self.keeps_last_weights() {
+            self.last_weights = Some((header, flat.to_vec()));
+        }
         self.published = Some(self.version);
         Ok(())
     }
@@ -617,6 +665,13 @@ impl<S: Service> Learner<S> {
         // Heartbeats: liveness.
         let tag = self.run_tag;
         let mut leaving = vec![];
+        let mut joined_now = 0u64;
+        let (version, epoch) = (self.version, self.epoch);
+        // Half the heartbeat timeout: far above what a sample takes through two bridges on a
+        // busy machine (BENCHMARKS.md), far below the time a run would otherwise stall.
+        let grace = Duration::from_millis(self.cfg.transport.heartbeat_timeout_ms / 2);
+        let mut gave_up = vec![];
+        let mut behind_now = false;
         let actors = &mut self.actors;
         self.ports.drain_heartbeats(|hb| {
             if hb.run_tag != tag || hb.layout_version != LAYOUT_VERSION {
@@ -626,12 +681,86 @@ impl<S: Service> Learner<S> {
                 leaving.push(hb.actor_id);
                 return;
             }
-            let a = actors
-                .entry(hb.actor_id)
-                .or_insert_with(|| ActorInfo::new(now));
+            let a = actors.entry(hb.actor_id).or_insert_with(|| {
+                joined_now += 1;
+                ActorInfo::new(now)
+            });
             a.last_seen = now;
             a.env_steps = a.env_steps.max(hb.env_steps);
+            // Done with this version by its own account, yet fragments it sent are missing:
+            // in flight for a moment, or lost for good when a bridge died with them. After
+            // half the heartbeat timeout they count as lost and the update goes on without them
+            // (its batch smaller, still on-policy), instead of waiting forever.
+            let waiting = ActorState::from_u32(hb.state) == Some(ActorState::Waiting)
+                && hb.policy_version == version
+                && hb.learner_epoch == epoch
+                && a.done_version != Some(version);
+            let received = a.next_seq.unwrap_or(0);
+            if waiting && hb.fragments_sent > received {
+                // The same shortfall (this version, this count) for the whole grace period.
+                let key = (version, hb.fragments_sent);
+                let since = match a.missing_since {
+                    Some((k, t)) if k == key => t,
+                    _ => {
+                        a.missing_since = Some((key, now));
+                        now
+                    }
+                };
+                if now.duration_since(since) >= grace {
+                    gave_up.push((hb.actor_id, received, hb.fragments_sent));
+                    a.next_seq = Some(hb.fragments_sent);
+                    a.done_version = Some(version);
+                    a.missing_since = None;
+                }
+            } else {
+                a.missing_since = None;
+            }
+            // Waiting with other weights than the current ones: the current weights were lost
+            // on the way (a bridge died with them). After half the heartbeat timeout they go
+            // out again (to everybody; the others ignore a version they have).
+            let behind = matches!(
+                ActorState::from_u32(hb.state),
+                Some(ActorState::Waiting | ActorState::Starting)
+            ) && (hb.policy_version != version || hb.learner_epoch != epoch);
+            if behind {
+                // Behind the same current version for the whole grace period.
+                let key = (version, epoch);
+                let since = match a.behind_since {
+                    Some((k, t)) if k == key => t,
+                    _ => {
+                        a.behind_since = Some((key, now));
+                        now
+                    }
+                };
+                if now.duration_since(since) >= grace {
+                    behind_now = true;
+                    a.behind_since = Some((key, now));
+                }
+            } else {
+                a.behind_since = None;
+            }
         })?;
+        for (id, received, sent) in gave_up {
+            let n = sent - received;
+            tracing::warn!(
+                actor = id,
+                "{n} fragment(s) of version {version} never arrived (it sent {sent}, {received} \
+                 came): counted as lost"
+            );
+            self.counters.lost_fragments += n;
+            self.counters.incomplete_quotas += 1;
+        }
+        if behind_now && self.keeps_last_weights() && self.published == Some(self.version) {
+            tracing::warn!(
+                "an actor still waits for weights version {}: published again",
+                self.version
+            );
+            self.republish_last_weights()?;
+        }
+        self.counters.actor_joins += joined_now;
+        if joined_now > 0 {
+            self.republish_last_weights()?;
+        }
         for id in leaving {
             if self.actors.remove(&id).is_some() {
                 tracing::info!(actor = id, "actor left");
@@ -648,6 +777,7 @@ impl<S: Service> Learner<S> {
         for id in dead {
             tracing::warn!(actor = id, "actor silent for {timeout:?}: treated as dead");
             self.actors.remove(&id);
+            self.counters.actors_dropped += 1;
             self.release_eval_episodes(id);
             self.ports.services().cleanup_dead_nodes();
         }
@@ -670,9 +800,11 @@ impl<S: Service> Learner<S> {
             }
             let steps = u64::from(h.n_envs) * u64::from(h.n_steps);
             counters.env_steps += steps;
-            let a = actors
-                .entry(h.actor_id)
-                .or_insert_with(|| ActorInfo::new(now));
+            let a = actors.entry(h.actor_id).or_insert_with(|| {
+                // (Re)joined with a fragment first: counted as by a heartbeat.
+                counters.actor_joins += 1;
+                ActorInfo::new(now)
+            });
             a.last_seen = now;
             if let Some(expect) = a.next_seq {
                 if h.seq > expect {
@@ -880,6 +1012,7 @@ impl<S: Service> Learner<S> {
             "transport/stale_fragments": self.counters.stale_fragments,
             "transport/rejected_fragments": self.counters.rejected_fragments,
             "transport/lost_fragments": self.counters.lost_fragments,
+            "transport/incomplete_quotas": self.counters.incomplete_quotas,
             "transport/surplus_fragments": self.counters.surplus_fragments,
             "debug/skipped_updates": self.counters.skipped_updates,
             "transport/live_actors": self.live_actors(),
@@ -1076,6 +1209,9 @@ impl<S: Service> Learner<S> {
                     "updates": c.updates, "stale_fragments": c.stale_fragments,
                     "rejected_fragments": c.rejected_fragments, "lost_fragments": c.lost_fragments,
                     "surplus_fragments": c.surplus_fragments, "skipped_updates": c.skipped_updates,
+                    "actor_joins": c.actor_joins, "actors_dropped": c.actors_dropped,
+                    "weights_republished": c.weights_republished,
+                    "incomplete_quotas": c.incomplete_quotas,
                 },
                 "value_adam_t": self.trpo.value_opt.t,
                 "normalizer": self.rms,
@@ -1292,6 +1428,10 @@ impl<S: Service> Learner<S> {
             lost_fragments: get_u64(cm, "lost_fragments")?,
             surplus_fragments: get_u64(cm, "surplus_fragments")?,
             skipped_updates: cm["skipped_updates"].as_u64().unwrap_or(0),
+            actor_joins: cm["actor_joins"].as_u64().unwrap_or(0),
+            actors_dropped: cm["actors_dropped"].as_u64().unwrap_or(0),
+            weights_republished: cm["weights_republished"].as_u64().unwrap_or(0),
+            incomplete_quotas: cm["incomplete_quotas"].as_u64().unwrap_or(0),
         };
         self.trpo.policy = policy;
         self.trpo.value = value;
@@ -1376,6 +1516,10 @@ impl<S: Service> Learner<S> {
             stale_fragments: self.counters.stale_fragments,
             rejected_fragments: self.counters.rejected_fragments,
             lost_fragments: self.counters.lost_fragments,
+            actor_joins: Some(self.counters.actor_joins),
+            actors_dropped: Some(self.counters.actors_dropped),
+            weights_republished: Some(self.counters.weights_republished),
+            incomplete_quotas: Some(self.counters.incomplete_quotas),
             learner_peak_rss_mib: Some(crate::run_files::peak_rss_mib()),
             final_eval_seconds: Some(eval_seconds),
         };

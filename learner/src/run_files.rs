@@ -183,6 +183,23 @@ pub struct Summary {
     pub rejected_fragments: u64,
     /// Fragments missing from per-actor sequence numbers.
     pub lost_fragments: u64,
+    /// Actors that joined (their first heartbeat reached this learner incarnation), rejoins
+    /// and restarts included; `null` in summaries written before it was recorded.
+    #[serde(default)]
+    pub actor_joins: Option<u64>,
+    /// Actors dropped after `transport.heartbeat_timeout_ms` of silence; `null` in summaries
+    /// written before it was recorded.
+    #[serde(default)]
+    pub actors_dropped: Option<u64>,
+    /// Weights published again for actors that joined from another host (`transport.listen`);
+    /// `null` in summaries written before it was recorded.
+    #[serde(default)]
+    pub weights_republished: Option<u64>,
+    /// Actor quotas closed without their last fragments, which never arrived (lost with a
+    /// bridge between hosts; counted in `lost_fragments` too); `null` in summaries written
+    /// before it was recorded.
+    #[serde(default)]
+    pub incomplete_quotas: Option<u64>,
     /// Peak resident memory of the learner process, MiB (`getrusage` `ru_maxrss`); `null` in
     /// summaries written before it was recorded.
     #[serde(default)]
