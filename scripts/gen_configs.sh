@@ -5,5 +5,5 @@
 # `cli_help::configs_match_this_build` fails until then.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --locked -p dail-launch
+cargo build --release --locked -p dail-launch --features link
 target/release/dail config --all configs

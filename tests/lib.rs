@@ -170,3 +170,55 @@ pub fn spawn_dail(args: &[&str]) -> std::process::Child {
         .spawn()
         .expect("spawn dail")
 }
+
+/// Starts `dail ARGS` in the background with stderr written to `log` (a long, chatty run
+/// cannot fill a pipe and stall); stdout is discarded.
+pub fn spawn_dail_logged(args: &[&str], log: &Path) -> std::process::Child {
+    let file = std::fs::File::create(log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    Command::new(dail_bin())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(file)
+        .spawn()
+        .expect("spawn dail")
+}
+
+/// Waits for a child started by [`spawn_dail_logged`] under a watchdog (killed and the test
+/// failed, with its log, when it outlives `watchdog`); returns its exit status and its log.
+pub fn wait_logged(
+    child: &mut std::process::Child,
+    log: &Path,
+    watchdog: Duration,
+    what: &str,
+) -> (std::process::ExitStatus, String) {
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            break s;
+        }
+        if t0.elapsed() > watchdog {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "watchdog: {what} still running after {watchdog:?}\n{}",
+                std::fs::read_to_string(log).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    (status, std::fs::read_to_string(log).unwrap_or_default())
+}
+
+/// Waits until `path` exists, under a watchdog.
+pub fn wait_for_file(path: &Path, watchdog: Duration, what: &str) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(
+            t0.elapsed() < watchdog,
+            "watchdog: {what} ({}) not there after {watchdog:?}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}

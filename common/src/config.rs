@@ -454,6 +454,24 @@ pub struct TransportConfig {
     pub heartbeat_ms: u64,
     /// An actor silent for longer than this is treated as dead (milliseconds).
     pub heartbeat_timeout_ms: u64,
+    /// The iceoryx2 domain of this host's processes (iceoryx2's `config.global.prefix`): runs
+    /// in different domains share no shared memory. Empty: iceoryx2's default domain. Two
+    /// domains on one machine stand in for two hosts in the tests of the bridge.
+    pub domain: String,
+    /// The learner host's bridge listens on this Zenoh endpoint (e.g. `tcp/0.0.0.0:7447`) for
+    /// actor hosts (`dail train --listen`; needs the `link` feature). Empty: no bridge, one
+    /// machine. Nothing else listens: Zenoh's scouting is off.
+    pub listen: String,
+    /// An actor host's bridge connects to the learner host's endpoint (`dail actors
+    /// --connect`). Empty on the learner host.
+    pub connect: String,
+    /// Depth of the fragment queue on a host with a bridge. The bridge's one subscriber
+    /// carries every actor of its host through one queue (one actor's queue is 16 deep on one
+    /// machine); a lost fragment is counted (`lost_fragments` in summary.json).
+    pub bridge_fragment_queue: usize,
+    /// The bridge looks for local samples this often (microseconds): the link wakes by itself
+    /// only for what arrives from the other host, so local samples wait at most this long.
+    pub bridge_poll_us: u64,
 }
 
 impl Default for Config {
@@ -550,6 +568,11 @@ impl Default for TransportConfig {
             max_actors: 16,
             heartbeat_ms: 200,
             heartbeat_timeout_ms: 5_000,
+            domain: String::new(),
+            listen: String::new(),
+            connect: String::new(),
+            bridge_fragment_queue: 64,
+            bridge_poll_us: 1_000,
         }
     }
 }
@@ -1036,6 +1059,29 @@ impl Config {
             return bad(
                 "transport.heartbeat_timeout_ms",
                 "must exceed transport.heartbeat_ms (> 0)",
+            );
+        }
+        if !self.transport.listen.is_empty() && !self.transport.connect.is_empty() {
+            return bad(
+                "transport.listen",
+                "a host either listens (the learner's) or connects (an actor host's), not both",
+            );
+        }
+        if !(1..=4096).contains(&self.transport.bridge_fragment_queue) {
+            return bad("transport.bridge_fragment_queue", "must lie in 1..=4096");
+        }
+        if !(10..=100_000).contains(&self.transport.bridge_poll_us) {
+            return bad("transport.bridge_poll_us", "must lie in 10..=100000");
+        }
+        let domain = &self.transport.domain;
+        let domain_ok = domain.len() <= 32
+            && domain
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !domain_ok {
+            return bad(
+                "transport.domain",
+                "must be at most 32 characters of [A-Za-z0-9_-]",
             );
         }
         if self.bc.epochs == 0 || self.bc.minibatch == 0 || self.bc.lr.is_nan() || self.bc.lr <= 0.0

@@ -7,6 +7,8 @@
 //! - [`config_doc`]: the config as TOML with every key's doc comment (`dail config`, `configs/`);
 //! - [`wire`]: every message that crosses a process boundary (`#[repr(C)]`, zero-copy);
 //! - [`transport`]: the iceoryx2 services of a run, built by one function, ipc or in-process;
+//! - `bridge` (feature `link`): the run's services extended to other hosts through iceoryx2's
+//!   link over Zenoh;
 //! - [`logits`]: sigmoid, softplus, softmax (and its backward), log-sum-exp, argmax;
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`dail_gan_tp_config`]: the third-person DAIL-GAN's hyper-parameters (`[dail_gan_tp]`);
@@ -24,6 +26,8 @@
 //! - [`logits`]: sigmoid, softplus, softmax, log-sum-exp and argmax, in one place.
 pub mod adapted_policy;
 pub mod atomic_write;
+#[cfg(feature = "link")]
+pub mod bridge;
 pub mod checkpoint;
 pub mod config;
 pub mod config_doc;

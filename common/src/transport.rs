@@ -61,6 +61,11 @@ pub struct TransportSpec {
     pub act_dim: usize,
     /// Most actors that may join (sizes the services).
     pub max_actors: usize,
+    /// The iceoryx2 domain (`config.global.prefix`) of this host's processes; empty: the
+    /// default domain.
+    pub domain: String,
+    /// Depth of the learner's (or a bridge's) fragment queue.
+    pub fragment_queue: usize,
 }
 
 impl TransportSpec {
@@ -74,11 +79,33 @@ impl TransportSpec {
             obs_dim: spec.obs_dim,
             act_dim: spec.action_space.dim(),
             max_actors: cfg.transport.max_actors,
+            domain: cfg.transport.domain.clone(),
+            fragment_queue: if cfg.transport.listen.is_empty() && cfg.transport.connect.is_empty() {
+                FRAGMENT_QUEUE
+            } else {
+                cfg.transport.bridge_fragment_queue
+            },
         })
     }
 
+    /// The iceoryx2 configuration of this spec's domain: the global one, with the domain as
+    /// its prefix when one is set.
+    pub fn iceoryx_config(&self) -> Result<iceoryx2::config::Config, CommonError> {
+        let mut config = iceoryx2::config::Config::global_config().clone();
+        if !self.domain.is_empty() {
+            config.global.prefix = FileName::new(self.domain.as_bytes())
+                .map_err(|e| CommonError::transport(format!("domain '{}'", self.domain), e))?;
+        }
+        Ok(config)
+    }
+
+    /// The prefix every service name of this run starts with (`dail/<run id>/`).
+    pub fn service_prefix(&self) -> String {
+        format!("dail/{}/", self.run_id)
+    }
+
     fn name(&self, leaf: &str) -> Result<ServiceName, CommonError> {
-        let s = format!("dail/{}/{}", self.run_id, leaf);
+        let s = format!("{}{leaf}", self.service_prefix());
         ServiceName::new(&s).map_err(|e| CommonError::transport(format!("service name '{s}'"), e))
     }
 
@@ -151,7 +178,8 @@ pub struct Services<S: Service> {
     to_actors: EventSvc<S>,
 }
 
-/// Subscriber-side queue depth of the fragment service, per actor.
+/// Subscriber-side queue depth of the fragment service, per actor, on one machine (a host with
+/// a bridge has `transport.bridge_fragment_queue`).
 pub const FRAGMENT_QUEUE: usize = 16;
 
 /// Subscriber-side queue depth of the evaluation results: one sample per episode, drained by
@@ -185,6 +213,7 @@ pub fn open_services<S: Service>(
     termination_flag();
     let name = NodeName::new(node_name).map_err(|e| CommonError::transport("node name", e))?;
     let node = NodeBuilder::new()
+        .config(&spec.iceoryx_config()?)
         .name(&name)
         // iceoryx2's own flag is reset by every read (one reader consumes it for all), so
         // termination is tracked by `termination_flag` instead.
@@ -203,7 +232,7 @@ pub fn open_services<S: Service>(
         .max_publishers(max_ports)
         .max_subscribers(2)
         .max_nodes(max_nodes)
-        .subscriber_max_buffer_size(FRAGMENT_QUEUE)
+        .subscriber_max_buffer_size(spec.fragment_queue.max(FRAGMENT_QUEUE))
         .subscriber_max_borrowed_samples(2)
         .history_size(0)
         .enable_safe_overflow(true)
@@ -687,6 +716,8 @@ mod tests {
             obs_dim: 4,
             act_dim: 1,
             max_actors: 4,
+            domain: String::new(),
+            fragment_queue: FRAGMENT_QUEUE,
         }
     }
 

@@ -16,7 +16,9 @@
 //!   publisher processes that write rows straight into loaned samples;
 //! - `transport/round_trip`: the learner publishes a weights sample (a CartPole policy's
 //!   size), an actor process answers with one fragment carrying that version; the time from
-//!   publishing to receiving the answer, through the same services and events a run uses.
+//!   publishing to receiving the answer, through the same services and events a run uses;
+//! - `link/round_trip`, `link/ingest`: the same two through the bridge between hosts, beside
+//!   shared memory ([`crate::bench_link`]; feature `link`).
 
 use std::time::{Duration, Instant};
 
@@ -77,6 +79,7 @@ pub fn bench(a: BenchArgs) -> Result<()> {
                    "transitions_per_s": rows, "fragments_per_s": frags, "lost_fragments": lost})
         );
     }
+    crate::bench_link::run(secs, a.envs, a.fragment_steps, &wanted)?;
     if wanted("transport/round_trip") {
         let (rounds, median_us, p99_us) = round_trip(a.envs, a.fragment_steps, secs)?;
         println!(
@@ -91,20 +94,39 @@ pub fn bench(a: BenchArgs) -> Result<()> {
 
 /// Weights payload of the round trip: a CartPole policy (4-64-64-2: 4,610 parameters) and
 /// its observation normaliser (2 × 4).
-const ROUND_TRIP_WEIGHTS: usize = 4_610 + 2 * OBS;
+pub(crate) const ROUND_TRIP_WEIGHTS: usize = 4_610 + 2 * OBS;
 
 /// Weights → fragment round trips against an echoing actor process for `secs`; returns
 /// (round trips/s, median µs, 99th percentile µs).
 fn round_trip(k: usize, n: usize, secs: f64) -> Result<(f64, f64, f64)> {
     let run_id = format!("bench-rt-{}", std::process::id());
-    let spec = bench_spec(&run_id, 2);
-    let ports = LearnerPorts::<Ipc>::new(&spec, ROUND_TRIP_WEIGHTS)?;
+    round_trip_on(&bench_spec(&run_id, 2), None, k, n, secs)
+}
+
+/// The publisher's view of the services: the bench's own (`--run-id`), or a run directory's
+/// (`--run`: another iceoryx2 domain, behind a bridge).
+fn publisher_target(spec: &TransportSpec, run: Option<&std::path::Path>) -> Vec<String> {
+    match run {
+        Some(dir) => vec!["--run".into(), dir.display().to_string()],
+        None => vec!["--run-id".into(), spec.run_id.clone()],
+    }
+}
+
+/// [`round_trip`] on the services of `spec`, the echo actor on `publisher_run`'s (see
+/// [`publisher_target`]).
+pub(crate) fn round_trip_on(
+    spec: &TransportSpec,
+    publisher_run: Option<&std::path::Path>,
+    k: usize,
+    n: usize,
+    secs: f64,
+) -> Result<(f64, f64, f64)> {
+    let ports = LearnerPorts::<Ipc>::new(spec, ROUND_TRIP_WEIGHTS)?;
     let exe = std::env::current_exe()?;
     let mut child = std::process::Command::new(&exe)
+        .arg("bench-publisher")
+        .args(publisher_target(spec, publisher_run))
         .args([
-            "bench-publisher",
-            "--run-id",
-            &run_id,
             "--id",
             "0",
             "--envs",
@@ -252,30 +274,50 @@ pub(crate) fn rollout_steps_per_s(id: &str, k: usize, secs: f64) -> Result<f64> 
     Ok(steps as f64 / t0.elapsed().as_secs_f64())
 }
 
-fn bench_spec(run_id: &str, max_actors: usize) -> TransportSpec {
+pub(crate) fn bench_spec(run_id: &str, max_actors: usize) -> TransportSpec {
     TransportSpec {
         run_id: run_id.to_string(),
         task: "bench".into(),
         obs_dim: OBS,
         act_dim: ACT,
         max_actors,
+        domain: String::new(),
+        fragment_queue: dail_common::transport::FRAGMENT_QUEUE,
     }
 }
 
 /// Receives from `publishers` child processes for `secs`; returns (rows/s, fragments/s, lost).
 fn ingest(publishers: usize, k: usize, n: usize, secs: f64) -> Result<(f64, f64, u64)> {
     let run_id = format!("bench-{}-{publishers}", std::process::id());
-    let spec = bench_spec(&run_id, publishers.max(2));
-    let ports = LearnerPorts::<Ipc>::new(&spec, 1)?;
+    ingest_on(
+        &bench_spec(&run_id, publishers.max(2)),
+        None,
+        publishers,
+        k,
+        n,
+        secs,
+    )
+}
+
+/// [`ingest`] on the services of `spec`, the publishers on `publisher_run`'s (see
+/// [`publisher_target`]).
+pub(crate) fn ingest_on(
+    spec: &TransportSpec,
+    publisher_run: Option<&std::path::Path>,
+    publishers: usize,
+    k: usize,
+    n: usize,
+    secs: f64,
+) -> Result<(f64, f64, u64)> {
+    let ports = LearnerPorts::<Ipc>::new(spec, 1)?;
     let exe = std::env::current_exe()?;
     let mut children = Vec::new();
     for i in 0..publishers {
         children.push(
             std::process::Command::new(&exe)
+                .arg("bench-publisher")
+                .args(publisher_target(spec, publisher_run))
                 .args([
-                    "bench-publisher",
-                    "--run-id",
-                    &run_id,
                     "--id",
                     &i.to_string(),
                     "--envs",
@@ -331,7 +373,14 @@ fn ingest(publishers: usize, k: usize, n: usize, secs: f64) -> Result<(f64, f64,
 /// `dail bench-publisher` (internal): publishes fragments as fast as it can, or in echo mode
 /// answers each new weights version with one fragment.
 pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
-    let spec = bench_spec(&a.run_id, 2);
+    let spec = match (&a.run, &a.run_id) {
+        (Some(dir), _) => {
+            let (cfg, run_id) = crate::run_dir::load_run(dir)?;
+            TransportSpec::for_run(&cfg, &run_id)?
+        }
+        (None, Some(id)) => bench_spec(id, 2),
+        (None, None) => anyhow::bail!("bench-publisher needs --run or --run-id"),
+    };
     let l = RowLayout::new(OBS, ACT);
     let len = a.envs * a.fragment_steps * l.stride();
     let ports = ActorPorts::<Ipc>::new(&spec, a.id, len)?;

@@ -123,6 +123,20 @@ pub enum Command {
     /// Throughput benchmarks: env steps/s, rollout steps/s, transport ingest (JSON lines).
     #[command(after_help = "Example:\n  dail bench --seconds 3")]
     Bench(BenchArgs),
+    /// Join a training on another host: start N actors here and the bridge that links this
+    /// host's shared memory to the learner host (`dail train --listen` prints this command).
+    ///
+    /// The run's config and unique actor ids come from the learner host; the actors follow
+    /// its policy versions and restarts as local ones do. If the bridge dies it is restarted
+    /// and the actors rejoin. Ends when the training ends. Needs a build with `--features
+    /// link`.
+    #[command(
+        after_help = "Example:\n  dail actors --connect tcp/10.0.0.1:7447 --run-id door-4242-0a1b2c3d --actors 8"
+    )]
+    Actors(RemoteActorsArgs),
+    /// (internal) The bridge of a host with actors of a run on other hosts.
+    #[command(hide = true)]
+    Bridge(RoleArgs),
     /// (internal) A fragment publisher of `dail bench`.
     #[command(hide = true)]
     BenchPublisher(BenchPublisherArgs),
@@ -159,12 +173,26 @@ pub struct TrainArgs {
     /// demonstration), gail, bc, const-reward, random, gama-pa.
     #[arg(long)]
     pub algo: Option<String>,
-    /// Number of actor processes.
+    /// Number of actor processes (with --listen: the actors, on any host, training waits for
+    /// before it starts).
     #[arg(long)]
     pub actors: Option<usize>,
     /// Master seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Serve actors on other hosts: the learner host's bridge listens on this Zenoh endpoint
+    /// (e.g. `tcp/0.0.0.0:7447`; sets `transport.listen`) and prints the `dail actors`
+    /// command to run there. Needs a build with `--features link`.
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// With --listen: actor processes started on this host (default: --actors; 0: every
+    /// actor on other hosts).
+    #[arg(long, requires = "listen")]
+    pub local_actors: Option<usize>,
+    /// The iceoryx2 domain of this host's processes (sets `transport.domain`; two domains on
+    /// one machine share no shared memory, as two hosts).
+    #[arg(long)]
+    pub domain: Option<String>,
     /// TOML config file (task defaults, then this file, then the flags above).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -352,6 +380,32 @@ pub struct RoleArgs {
     pub resume: bool,
 }
 
+/// Arguments of `dail actors`.
+#[derive(Debug, Args)]
+pub struct RemoteActorsArgs {
+    /// The learner host's Zenoh endpoint (`dail train --listen`'s), e.g. `tcp/10.0.0.1:7447`.
+    #[arg(long)]
+    pub connect: String,
+    /// The run id of the training to join (the learner host's RUN/run_id).
+    #[arg(long)]
+    pub run_id: String,
+    /// Actor processes on this host.
+    #[arg(long)]
+    pub actors: usize,
+    /// The iceoryx2 domain of this host's processes (default: iceoryx2's).
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// This host's run directory (config, actor ids, logs; default runs/remote-RUN_ID).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seconds to wait for the learner host's first answer.
+    #[arg(long, default_value_t = 60)]
+    pub wait_s: u64,
+    /// Only warnings and errors on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
 /// Arguments of the internal actor role.
 #[derive(Debug, Args)]
 pub struct ActorRoleArgs {
@@ -392,7 +446,10 @@ pub struct BenchArgs {
 pub struct BenchPublisherArgs {
     /// Run id of the benchmark services.
     #[arg(long)]
-    pub run_id: String,
+    pub run_id: Option<String>,
+    /// Or the services of a run directory (its domain, its bridge; `link/…` benchmarks).
+    #[arg(long, conflicts_with = "run_id")]
+    pub run: Option<PathBuf>,
     /// Publisher index.
     #[arg(long)]
     pub id: usize,

@@ -70,6 +70,9 @@ pub fn demos(a: DemosArgs) -> Result<()> {
                 serial: false,
                 quiet: false,
                 dry_run: false,
+                listen: None,
+                local_actors: None,
+                domain: None,
             })?;
             out
         }

@@ -5,6 +5,8 @@ mod act;
 mod bench;
 mod bench_ceiling;
 mod bench_learner;
+mod bench_link;
+mod bridge_role;
 mod cli;
 mod configs;
 mod demos_cmd;
@@ -14,6 +16,7 @@ mod hidden_roles;
 mod margin;
 mod plot;
 mod progress;
+mod remote_actors;
 mod report;
 mod run_dir;
 mod scaling;
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
     let quiet = match &cli.command {
         Command::Train(a) => a.quiet,
         Command::Resume(a) => a.quiet,
+        Command::Actors(a) => a.quiet,
         _ => false,
     };
     init_logging(quiet);
@@ -68,6 +72,8 @@ fn main() -> ExitCode {
             command: EnvCommand::Replay(a),
         } => env_replay_cmd::replay(a),
         Command::Bench(a) => bench::bench(a),
+        Command::Actors(a) => remote_actors::actors(a),
+        Command::Bridge(a) => bridge_role::bridge(a),
         Command::BenchPublisher(a) => bench::publisher(a),
         Command::Learner(a) => hidden_roles::learner(a),
         Command::Actor(a) => hidden_roles::actor(a),
@@ -103,7 +109,14 @@ fn init_logging(quiet: bool) {
     use tracing_subscriber::EnvFilter;
     // MuJoCo's messages arrive through the log crate, target `mujoco`; its info messages (model
     // compile times) are noise here, its warnings are not.
-    let default = if quiet { "warn" } else { "info,mujoco=warn" };
+    // Zenoh (the bridge between hosts) reports every session event at info.
+    // Its peer routing warns at every session start that gossip (scouting) is off, as the
+    // bridge sets it.
+    let default = if quiet {
+        "warn,zenoh::net::routing::hat=error"
+    } else {
+        "info,mujoco=warn,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn,zenoh::net::routing::hat=error"
+    };
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)

@@ -26,11 +26,11 @@ pub const READY_FILE: &str = "learner.ready";
 /// How long the learner may take to come up.
 const LEARNER_START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long children get to exit after shutdown or Ctrl-C before they are killed.
-const EXIT_GRACE: Duration = Duration::from_secs(15);
+pub(crate) const EXIT_GRACE: Duration = Duration::from_secs(15);
 
 /// The process-wide Ctrl-C flag; the handler is installed once (`dail report` and `dail demos`
 /// train several runs in one process).
-fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+pub(crate) fn interrupt_flag() -> Result<Arc<AtomicBool>> {
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     if let Some(f) = FLAG.get() {
         return Ok(Arc::clone(f));
@@ -67,6 +67,16 @@ pub fn resolve_config(a: &TrainArgs) -> Result<Config> {
     }
     if let Some(s) = a.seed {
         doc.insert("seed".into(), toml::Value::Integer(s as i64));
+    }
+    for (key, value) in [("listen", &a.listen), ("domain", &a.domain)] {
+        if let Some(v) = value {
+            let t = doc
+                .entry("transport")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let Some(t) = t.as_table_mut() {
+                t.insert(key.into(), toml::Value::String(v.clone()));
+            }
+        }
     }
     if let Some(s) = a.total_steps {
         let run = doc
@@ -123,7 +133,7 @@ fn resolve_demo_paths(cfg: &mut Config) -> Result<()> {
 }
 
 /// A child process with its stderr forwarded line by line under a prefix.
-struct ChildProc {
+pub(crate) struct ChildProc {
     name: String,
     child: Child,
     last_line: Arc<Mutex<String>>,
@@ -136,7 +146,7 @@ struct ChildProc {
 impl ChildProc {
     /// Starts `dail ARGS` in a hidden role; `quiet`: its log is kept to warnings and errors
     /// (unless `RUST_LOG` says otherwise).
-    fn spawn(name: &str, args: &[&str], quiet: bool) -> Result<Self> {
+    pub(crate) fn spawn(name: &str, args: &[&str], quiet: bool) -> Result<Self> {
         let exe = std::env::current_exe().context("locating the dail executable")?;
         let mut cmd = Command::new(exe);
         if quiet && std::env::var_os("RUST_LOG").is_none() {
@@ -182,7 +192,7 @@ impl ChildProc {
     }
 
     /// Prints what was held back and streams from now on.
-    fn go_live(&self) {
+    pub(crate) fn go_live(&self) {
         if let Some(lines) = self.held.lock().expect("not poisoned").take() {
             for l in lines {
                 eprint(&l);
@@ -190,18 +200,18 @@ impl ChildProc {
         }
     }
 
-    fn try_wait(&mut self) -> Result<Option<ExitStatus>> {
+    pub(crate) fn try_wait(&mut self) -> Result<Option<ExitStatus>> {
         Ok(self.child.try_wait()?)
     }
 
-    fn signal(&self, sig: i32) {
+    pub(crate) fn signal(&self, sig: i32) {
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe {
             libc::kill(self.child.id() as i32, sig);
         }
     }
 
-    fn wait_for_exit(&mut self, grace: Duration) -> ExitStatus {
+    pub(crate) fn wait_for_exit(&mut self, grace: Duration) -> ExitStatus {
         let t0 = Instant::now();
         loop {
             if let Ok(Some(s)) = self.child.try_wait() {
@@ -218,13 +228,18 @@ impl ChildProc {
         }
     }
 
-    fn join(&mut self) {
+    pub(crate) fn join(&mut self) {
         if let Some(h) = self.forwarder.take() {
             let _ = h.join();
         }
     }
 
-    fn error_line(&self) -> String {
+    /// The name its log lines carry.
+    pub(crate) fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub(crate) fn error_line(&self) -> String {
         let l = self.last_line.lock().expect("not poisoned").clone();
         l.strip_prefix("error: ").unwrap_or(&l).to_string()
     }
@@ -272,6 +287,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
         print!("{}", cfg.to_toml());
         return Ok(());
     }
+    if a.serial && !cfg.transport.listen.is_empty() {
+        bail!("--serial runs every actor in this process: it takes no --listen");
+    }
     let dir = a.out.clone().unwrap_or_else(|| default_out(&cfg));
     let run_id = new_run_id(&cfg);
     prepare_run_dir(&dir, &cfg, &run_id)?;
@@ -300,7 +318,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
         cfg.seed,
         dir.display()
     );
-    supervise(&cfg, &dir, false, &banner, a.quiet)
+    let local = a.local_actors.unwrap_or(cfg.actors);
+    supervise(&cfg, &dir, false, &banner, a.quiet, local)
 }
 
 /// `dail resume --run DIR [--actors M]`: continues from the newest valid checkpoint, with the
@@ -342,16 +361,49 @@ pub fn resume(a: ResumeArgs) -> Result<()> {
         progress.finish();
         return print_summary(&summary, a.quiet);
     }
-    supervise(&cfg, &a.run, true, &banner, a.quiet)
+    supervise(&cfg, &a.run, true, &banner, a.quiet, cfg.actors)
 }
 
-/// Starts the learner (resuming if asked) and the actors of a prepared run directory and
-/// supervises them to the end.
-fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) -> Result<()> {
+/// Starts the learner (resuming if asked), the bridge to other hosts (`transport.listen`) and
+/// `local_actors` actors of a prepared run directory and supervises them to the end.
+fn supervise(
+    cfg: &Config,
+    dir: &Path,
+    resume: bool,
+    banner: &str,
+    quiet: bool,
+    local_actors: usize,
+) -> Result<()> {
+    let listen = !cfg.transport.listen.is_empty();
+    if listen {
+        crate::bridge_role::require_link()?;
+    }
     let interrupted = interrupt_flag()?;
     let dir_s = dir.display().to_string();
     let banner = (!quiet).then_some(banner);
     let mut learner = start_learner(dir, resume, &interrupted, banner, quiet)?;
+    let mut bridge = if listen {
+        let b = crate::remote_actors::start_bridge(dir, quiet);
+        let b = match b {
+            Ok(b) => b,
+            Err(e) => {
+                learner.signal(libc::SIGTERM);
+                learner.wait_for_exit(EXIT_GRACE);
+                return Err(e);
+            }
+        };
+        let run_id = std::fs::read_to_string(dir.join(RUN_ID_FILE)).unwrap_or_default();
+        eprint(&format!(
+            "dail: serving actor hosts on {}; on each, run:\n  dail actors --connect {} --run-id {} --actors N",
+            cfg.transport.listen,
+            cfg.transport.listen.replace("0.0.0.0", "<this host>"),
+            run_id.trim()
+        ));
+        Some(b)
+    } else {
+        None
+    };
+    let mut bridge_restarts = 0u32;
     let mut progress = Progress::new(dir, cfg.run.total_env_steps, quiet);
     let spawn_actor = |i: usize| {
         let id = i.to_string();
@@ -363,12 +415,18 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
         a.go_live();
         Ok::<_, anyhow::Error>(a)
     };
-    let mut actors = (0..cfg.actors)
+    let mut actors = (0..local_actors)
         .map(spawn_actor)
         .collect::<Result<Vec<_>>>()?;
     let sup = &cfg.supervision;
     let mut learner_restarts = 0u32;
-    let mut actor_restarts = vec![0u32; cfg.actors];
+    let mut actor_restarts = vec![0u32; local_actors];
+    let stop_bridge = |bridge: &mut Option<ChildProc>| {
+        if let Some(b) = bridge.as_mut() {
+            b.signal(libc::SIGTERM);
+            b.wait_for_exit(EXIT_GRACE);
+        }
+    };
 
     // Supervise until the learner ends or something fails beyond repair.
     let outcome: Result<()> = loop {
@@ -378,6 +436,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
             learner.signal(libc::SIGINT);
             let status = learner.wait_for_exit(EXIT_GRACE);
             stop_all(&mut actors);
+            stop_bridge(&mut bridge);
             break Err(anyhow!(
                 "interrupted (learner {status}); partial results in {dir_s}"
             ));
@@ -391,10 +450,14 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
                         tracing::warn!("{} exited ({s}): {}", a.name, a.error_line());
                     }
                 }
+                // The learner's shutdown still has to cross to the other hosts: the bridge
+                // drains what is in flight before it exits.
+                stop_bridge(&mut bridge);
                 break Ok(());
             }
             if learner_restarts >= sup.learner_restarts {
                 stop_all(&mut actors);
+                stop_bridge(&mut bridge);
                 break Err(anyhow!(
                     "learner exited ({status}): {}{}",
                     learner.error_line(),
@@ -437,11 +500,32 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
                     }
                     Err(e) => {
                         stop_all(&mut actors);
+                        stop_bridge(&mut bridge);
                         return Err(e);
                     }
                 }
             };
             continue;
+        }
+        if let Some(b) = bridge.as_mut() {
+            if let Some(status) = b.try_wait()? {
+                b.join();
+                if bridge_restarts >= sup.actor_restarts {
+                    let msg = format!("bridge exited ({status}): {}", b.error_line());
+                    learner.signal(libc::SIGTERM);
+                    learner.wait_for_exit(EXIT_GRACE);
+                    stop_all(&mut actors);
+                    return Err(anyhow!(msg));
+                }
+                bridge_restarts += 1;
+                let wait = backoff(sup.backoff_ms, bridge_restarts);
+                eprint(&format!(
+                    "dail: bridge died ({status}); restart {bridge_restarts}/{} in {wait:?}",
+                    sup.actor_restarts
+                ));
+                std::thread::sleep(wait);
+                *b = crate::remote_actors::start_bridge(dir, quiet)?;
+            }
         }
         if let Some(n) = read_scale_request(dir)? {
             if n != actors.len() {
@@ -472,6 +556,7 @@ fn supervise(cfg: &Config, dir: &Path, resume: bool, banner: &str, quiet: bool) 
                 learner.signal(libc::SIGTERM);
                 learner.wait_for_exit(EXIT_GRACE);
                 stop_all(&mut actors);
+                stop_bridge(&mut bridge);
                 return Err(anyhow!(msg));
             }
             actor_restarts[i] += 1;
@@ -545,11 +630,11 @@ pub fn scale(a: ScaleArgs) -> Result<()> {
 }
 
 /// Exponential backoff: `base · 2^(n−1)`, at most 8 s.
-fn backoff(base_ms: u64, n: u32) -> Duration {
+pub(crate) fn backoff(base_ms: u64, n: u32) -> Duration {
     Duration::from_millis(base_ms.saturating_mul(1 << (n.min(16) - 1)).min(8_000))
 }
 
-fn stop_all(children: &mut [ChildProc]) {
+pub(crate) fn stop_all(children: &mut [ChildProc]) {
     for c in children.iter() {
         c.signal(libc::SIGTERM);
     }

@@ -11,6 +11,7 @@ mod env_replay;
 mod evaluation;
 mod fault_injection;
 mod isolation;
+mod link;
 mod outputs;
 mod progress;
 mod scaling;
