@@ -15,9 +15,12 @@
 //!   one queue, so a host with a bridge sizes the fragment queue by
 //!   `transport.bridge_fragment_queue`; a fragment lost anyway is a gap in its sequence
 //!   numbers, counted by the learner.
-//! - **Wake-up.** The link's listener wakes only for what arrives from the other host; local
-//!   samples are looked for every `transport.bridge_poll_us` (the bridge's only cost when
-//!   idle, measured in BENCHMARKS.md).
+//! - **Wake-up.** The link's listener wakes only for what arrives from the other host, so the
+//!   bridge also listens on the run's two event services (every sample a process of the run
+//!   sends is followed by an event) and waits on all three file descriptors at once
+//!   (`ppoll(2)`: iceoryx2's own timed wait sleeps in scheduler ticks, 4 ms and more, which
+//!   made every hop slow); `transport.bridge_poll_us` is only the fallback period (and
+//!   discovery runs every 100 ms).
 //!
 //! The learner host's bridge listens on the endpoint the user named and nowhere else (Zenoh's
 //! scouting is off); an actor host's bridge connects to it and listens nowhere. Only the
@@ -109,6 +112,8 @@ pub fn open_session(role: &BridgeRole) -> Result<zenoh::Session, CommonError> {
 pub struct Bridge {
     link: Link<Ipc, Tunnel<ZenohCarrier>>,
     listener: Listener<iceoryx2::service::local_threadsafe::Service>,
+    /// The bridge's own listeners on the run's event services (`to-learner`, `to-actors`).
+    local: [Listener<Ipc>; 2],
     poll: Duration,
     last_discovery: Option<Instant>,
     stats: BridgeStats,
@@ -140,9 +145,11 @@ impl Bridge {
         let listener = link
             .listener()
             .map_err(|e| CommonError::transport("link listener", e))?;
+        let local = services.event_listeners()?;
         let mut bridge = Self {
             link,
             listener,
+            local,
             poll,
             last_discovery: None,
             stats: BridgeStats::default(),
@@ -169,10 +176,7 @@ impl Bridge {
     /// discovery when due (every 100 ms: it lists the local services), then moves what is
     /// pending both ways.
     pub fn step(&mut self) -> Result<(), CommonError> {
-        let mut woken = false;
-        // A failed wait (EINTR from a signal) is a cycle like a timeout; the caller checks
-        // termination.
-        let _ = self.listener.timed_wait(|_| woken = true, self.poll);
+        let woken = self.wait();
         let t0 = Instant::now();
         self.stats.cycles += 1;
         self.stats.woken += u64::from(woken);
@@ -188,6 +192,37 @@ impl Bridge {
         }
         self.stats.busy_seconds += t0.elapsed().as_secs_f64();
         Ok(())
+    }
+
+    /// Waits until the other host sends (the link's listener), a process of this host signals
+    /// (the event services), or the fallback period passes; clears what woke it. Returns
+    /// whether the other host did.
+    fn wait(&self) -> bool {
+        let fds = [
+            self.listener.file_descriptor(),
+            self.local[0].file_descriptor(),
+            self.local[1].file_descriptor(),
+        ];
+        // SAFETY: the descriptors belong to listeners that `self` keeps alive during the call.
+        let mut pfds = fds.map(|fd| libc::pollfd {
+            fd: unsafe { fd.native_handle() },
+            events: libc::POLLIN,
+            revents: 0,
+        });
+        let timeout = libc::timespec {
+            tv_sec: self.poll.as_secs() as libc::time_t,
+            tv_nsec: self.poll.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: a valid array of pollfd of the length given, a valid timespec, no sigmask.
+        // A failed wait (EINTR from a signal) is a cycle like a timeout; the caller checks
+        // termination.
+        unsafe { libc::ppoll(pfds.as_mut_ptr(), pfds.len() as libc::nfds_t, &timeout, std::ptr::null()) };
+        let mut woken = false;
+        let _ = self.listener.try_wait(|_| woken = true);
+        for l in &self.local {
+            let _ = l.try_wait(|_| {});
+        }
+        woken
     }
 
     /// Runs cycles until `stop` says so.

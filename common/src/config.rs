@@ -469,8 +469,9 @@ pub struct TransportConfig {
     /// carries every actor of its host through one queue (one actor's queue is 16 deep on one
     /// machine); a lost fragment is counted (`lost_fragments` in summary.json).
     pub bridge_fragment_queue: usize,
-    /// The bridge looks for local samples this often (microseconds): the link wakes by itself
-    /// only for what arrives from the other host, so local samples wait at most this long.
+    /// The bridge's fallback period (microseconds): it wakes on every event of the run's
+    /// processes and on what the other host sends, and also this often, in case an event was
+    /// missed.
     pub bridge_poll_us: u64,
 }
 
@@ -572,7 +573,7 @@ impl Default for TransportConfig {
             listen: String::new(),
             connect: String::new(),
             bridge_fragment_queue: 64,
-            bridge_poll_us: 1_000,
+            bridge_poll_us: 10_000,
         }
     }
 }
@@ -1070,8 +1071,8 @@ impl Config {
         if !(1..=4096).contains(&self.transport.bridge_fragment_queue) {
             return bad("transport.bridge_fragment_queue", "must lie in 1..=4096");
         }
-        if !(10..=100_000).contains(&self.transport.bridge_poll_us) {
-            return bad("transport.bridge_poll_us", "must lie in 10..=100000");
+        if !(100..=1_000_000).contains(&self.transport.bridge_poll_us) {
+            return bad("transport.bridge_poll_us", "must lie in 100..=1000000");
         }
         let domain = &self.transport.domain;
         let domain_ok = domain.len() <= 32

@@ -334,6 +334,17 @@ impl<S: Service> Services<S> {
         termination_flag().load(std::sync::atomic::Ordering::SeqCst)
     }
 
+    /// A listener on each of the run's two event services (`to-learner`, `to-actors`): the
+    /// bridge wakes on what the processes of its host signal.
+    pub fn event_listeners(&self) -> Result<[Listener<S>; 2], CommonError> {
+        let listen = |svc: &EventSvc<S>| {
+            svc.listener_builder()
+                .create()
+                .map_err(|e| CommonError::transport("bridge listener", e))
+        };
+        Ok([listen(&self.to_learner)?, listen(&self.to_actors)?])
+    }
+
     /// Removes shared-memory resources left behind by dead processes (of any run).
     pub fn cleanup_dead_nodes(&self) -> (usize, usize) {
         let s = self.node.try_cleanup_dead_nodes();

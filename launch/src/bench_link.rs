@@ -8,13 +8,16 @@
 //!   both bridges, beside the same round trip in one domain;
 //! - `link/ingest`: one publisher process in the other domain sends such fragments as fast as
 //!   it can; the transitions per second that reach the learner and the fragments lost, beside
-//!   one publisher in the learner's domain.
+//!   one publisher in the learner's domain;
+//! - `link/door`: real Door `const-reward` trainings, 2 actors on the learner's host against 1
+//!   there and 1 on the other "host" (domain), alternated twice in one call: the steady env
+//!   steps per second of each and their ratios.
 
 use anyhow::Result;
 
 /// Runs the `link/…` benchmarks `wanted` selects.
 pub fn run(secs: f64, k: usize, n: usize, wanted: &dyn Fn(&str) -> bool) -> Result<()> {
-    if !wanted("link/round_trip") && !wanted("link/ingest") {
+    if !wanted("link/round_trip") && !wanted("link/ingest") && !wanted("link/door") {
         return Ok(());
     }
     if !cfg!(feature = "link") {
@@ -117,6 +120,95 @@ mod linked {
     }
 
     pub fn run(secs: f64, k: usize, n: usize, wanted: &dyn Fn(&str) -> bool) -> Result<()> {
+        if wanted("link/round_trip") || wanted("link/ingest") {
+            transports(secs, k, n, wanted)?;
+        }
+        if wanted("link/door") {
+            door()?;
+        }
+        Ok(())
+    }
+
+    /// Env steps per Door run.
+    const DOOR_STEPS: u64 = 96_000;
+
+    /// One Door `const-reward` training with `local` actors here and `remote` in another
+    /// domain behind two bridges; its steady rate (third to last update).
+    fn door_run(local: usize, remote: usize, dir: &Path) -> Result<f64> {
+        std::fs::create_dir_all(dir)?;
+        let cfg = dir.join("door.toml");
+        std::fs::write(
+            &cfg,
+            format!(
+                "task = \"door\"\nalgo = \"const-reward\"\nactors = {}\nseed = 0\n\
+                 [run]\ntotal_env_steps = {DOOR_STEPS}\neval_every_steps = 0\n\
+                 final_eval_episodes = 10\ncheckpoint_every_updates = 0\n",
+                local + remote
+            ),
+        )?;
+        if remote == 0 {
+            let run = crate::bench_ceiling::train(&cfg, dir)?;
+            return crate::bench_ceiling::steady_rate(&run);
+        }
+        let run = dir.join("run");
+        let pid = std::process::id();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let exe = std::env::current_exe()?;
+        let mut learner = std::process::Command::new(&exe)
+            .args(["train", "--quiet", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&run)
+            .args(["--listen", &endpoint, "--local-actors", &local.to_string()])
+            .args(["--domain", &format!("doorA{pid}")])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .context("running dail train --listen")?;
+        let t0 = Instant::now();
+        while !run.join(BRIDGE_READY_FILE).exists() {
+            if t0.elapsed() > Duration::from_secs(60) || learner.try_wait()?.is_some() {
+                let _ = learner.kill();
+                bail!("the learner host of the link/door run did not come up");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let run_id = std::fs::read_to_string(run.join(crate::run_dir::RUN_ID_FILE))?;
+        let actors = std::process::Command::new(&exe)
+            .args(["actors", "--quiet", "--connect", &endpoint, "--run-id", run_id.trim()])
+            .args(["--actors", &remote.to_string(), "--domain", &format!("doorB{pid}")])
+            .arg("--out")
+            .arg(dir.join("remote"))
+            .status()
+            .context("running dail actors")?;
+        let trained = learner.wait()?;
+        if !trained.success() || !actors.success() {
+            bail!("the link/door run failed (learner host {trained}, actor host {actors})");
+        }
+        crate::bench_ceiling::steady_rate(&run)
+    }
+
+    /// `link/door`.
+    fn door() -> Result<()> {
+        let scratch = tempfile::tempdir()?;
+        let (mut local, mut linked) = (vec![], vec![]);
+        for rep in 0..2 {
+            local.push(door_run(2, 0, &scratch.path().join(format!("local-{rep}")))?);
+            linked.push(door_run(1, 1, &scratch.path().join(format!("linked-{rep}")))?);
+        }
+        let ratios: Vec<f64> = linked.iter().zip(&local).map(|(l, s)| l / s).collect();
+        println!(
+            "{}",
+            json!({"bench": "link/door", "algo": "const-reward", "env_steps": DOOR_STEPS,
+                   "two_local_steps_per_s": local, "one_local_one_remote_steps_per_s": linked,
+                   "remote_over_local": ratios})
+        );
+        Ok(())
+    }
+
+    fn transports(secs: f64, k: usize, n: usize, wanted: &dyn Fn(&str) -> bool) -> Result<()> {
         let hosts = start_hosts()?;
         let (cfg, run_id) = crate::run_dir::load_run(&hosts.learner_dir)?;
         let linked = TransportSpec::for_run(&cfg, &run_id)?;
