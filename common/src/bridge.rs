@@ -216,7 +216,14 @@ impl Bridge {
         // SAFETY: a valid array of pollfd of the length given, a valid timespec, no sigmask.
         // A failed wait (EINTR from a signal) is a cycle like a timeout; the caller checks
         // termination.
-        unsafe { libc::ppoll(pfds.as_mut_ptr(), pfds.len() as libc::nfds_t, &timeout, std::ptr::null()) };
+        unsafe {
+            libc::ppoll(
+                pfds.as_mut_ptr(),
+                pfds.len() as libc::nfds_t,
+                &timeout,
+                std::ptr::null(),
+            )
+        };
         let mut woken = false;
         let _ = self.listener.try_wait(|_| woken = true);
         for l in &self.local {

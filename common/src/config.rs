@@ -470,8 +470,9 @@ pub struct TransportConfig {
     /// machine); a lost fragment is counted (`lost_fragments` in summary.json).
     pub bridge_fragment_queue: usize,
     /// The bridge's fallback period (microseconds): it wakes on every event of the run's
-    /// processes and on what the other host sends, and also this often, in case an event was
-    /// missed.
+    /// processes and on what the other host sends, and also this often, since some hops still
+    /// arrive without a wake-up (BENCHMARKS.md: the round trip's median is about this period
+    /// plus 0.6 ms).
     pub bridge_poll_us: u64,
 }
 
@@ -573,7 +574,7 @@ impl Default for TransportConfig {
             listen: String::new(),
             connect: String::new(),
             bridge_fragment_queue: 64,
-            bridge_poll_us: 10_000,
+            bridge_poll_us: 1_000,
         }
     }
 }

@@ -177,8 +177,20 @@ mod linked {
         }
         let run_id = std::fs::read_to_string(run.join(crate::run_dir::RUN_ID_FILE))?;
         let actors = std::process::Command::new(&exe)
-            .args(["actors", "--quiet", "--connect", &endpoint, "--run-id", run_id.trim()])
-            .args(["--actors", &remote.to_string(), "--domain", &format!("doorB{pid}")])
+            .args([
+                "actors",
+                "--quiet",
+                "--connect",
+                &endpoint,
+                "--run-id",
+                run_id.trim(),
+            ])
+            .args([
+                "--actors",
+                &remote.to_string(),
+                "--domain",
+                &format!("doorB{pid}"),
+            ])
             .arg("--out")
             .arg(dir.join("remote"))
             .status()
@@ -195,8 +207,16 @@ mod linked {
         let scratch = tempfile::tempdir()?;
         let (mut local, mut linked) = (vec![], vec![]);
         for rep in 0..2 {
-            local.push(door_run(2, 0, &scratch.path().join(format!("local-{rep}")))?);
-            linked.push(door_run(1, 1, &scratch.path().join(format!("linked-{rep}")))?);
+            local.push(door_run(
+                2,
+                0,
+                &scratch.path().join(format!("local-{rep}")),
+            )?);
+            linked.push(door_run(
+                1,
+                1,
+                &scratch.path().join(format!("linked-{rep}")),
+            )?);
         }
         let ratios: Vec<f64> = linked.iter().zip(&local).map(|(l, s)| l / s).collect();
         println!(

@@ -332,12 +332,13 @@ fn the_bridge_commands_exist_in_this_build() {
 }
 
 /// `dail bench --only link/`: both figures, through the bridges and in shared memory, from one
-/// call; nothing lost on the round trip's single fragments.
+/// call, and real Door trainings with one actor behind the bridges against two local ones
+/// (their ratio is a benchmark figure, BENCHMARKS.md, not asserted here).
 #[test]
 fn the_link_benchmarks_measure_both_transports() {
     let out = run_dail(
         &["bench", "--only", "link/", "--seconds", "1"],
-        Duration::from_secs(180),
+        Duration::from_secs(600),
     );
     assert!(out.status.success(), "{}", show(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -360,4 +361,11 @@ fn the_link_benchmarks_measure_both_transports() {
         ingest["link"]["transitions_per_s"].as_f64().unwrap() > 0.0,
         "{ingest}"
     );
+    let door = lines
+        .iter()
+        .find(|l| l["bench"] == "link/door")
+        .unwrap_or_else(|| panic!("no link/door line: {stdout}"));
+    let ratios = door["remote_over_local"].as_array().unwrap();
+    assert_eq!(ratios.len(), 2, "{door}");
+    assert!(ratios.iter().all(|r| r.as_f64().unwrap() > 0.0), "{door}");
 }
