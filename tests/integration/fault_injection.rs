@@ -7,23 +7,6 @@ use std::time::{Duration, Instant};
 use dail_common::checkpoint::Checkpoint;
 use dail_tests::{read_json, scratch, spawn_dail, wait_child, write_config};
 
-/// Pids of live processes whose command line contains `needle`.
-fn pids_with(needle: &str) -> Vec<i32> {
-    let mut out = vec![];
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            if cmd.contains(needle) {
-                out.push(pid);
-            }
-        }
-    }
-    out
-}
-
 /// Env steps of each run (160 updates of 1,024).
 const STEPS: u64 = 163_840;
 
@@ -71,7 +54,7 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
         } else {
             format!("actor --run {run_s} --id {}", x % 2)
         };
-        if let Some(&pid) = pids_with(&target).first() {
+        if let Some(&pid) = dail_tests::pids_with(&target).first() {
             // SAFETY: kill(2) on a pid of this test's own run.
             unsafe { libc::kill(pid, libc::SIGKILL) };
             if target.starts_with("learner") {
@@ -110,15 +93,7 @@ fn run_with_kills(name: &str, seed: u64, learner_kills: usize, actor_kills: usiz
     }
     assert!(verified > 0);
     // Progress lost per kill: the update numbers in metrics.jsonl restart from the checkpoint.
-    let updates: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["update"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let updates: Vec<u64> = dail_tests::update_numbers(&run);
     let mut max_lost = 0;
     for w in updates.windows(2) {
         if w[1] <= w[0] {

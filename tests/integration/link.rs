@@ -28,25 +28,6 @@ fn read_pid(path: &Path) -> i32 {
         .expect("a pid")
 }
 
-/// Pids of live processes whose command line contains `needle`.
-fn pids_with(needle: &str) -> Vec<i32> {
-    let mut out = vec![];
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
-            if String::from_utf8_lossy(&cmd)
-                .replace('\0', " ")
-                .contains(needle)
-            {
-                out.push(pid);
-            }
-        }
-    }
-    out
-}
-
 /// Updates written to `metrics.jsonl` so far.
 fn updates(run: &Path) -> usize {
     std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count())
@@ -266,7 +247,7 @@ fn remote_actors_follow_a_restarted_learner() {
             );
             std::thread::sleep(Duration::from_millis(20));
         }
-        if let Some(&pid) = pids_with(&format!("learner --run {run_s}")).first() {
+        if let Some(&pid) = dail_tests::pids_with(&format!("learner --run {run_s}")).first() {
             // SAFETY: kill(2) on the learner of this test's own run.
             unsafe { libc::kill(pid, libc::SIGKILL) };
             kills += 1;
@@ -282,15 +263,7 @@ fn remote_actors_follow_a_restarted_learner() {
         "{learner_log}"
     );
     // Update numbers restart from the checkpoints in metrics.jsonl.
-    let nums: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["update"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let nums: Vec<u64> = dail_tests::update_numbers(&run);
     assert!(
         nums.windows(2).filter(|w| w[1] <= w[0]).count() >= 1,
         "no restart from a checkpoint shows in {nums:?}"

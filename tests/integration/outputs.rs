@@ -263,15 +263,7 @@ fn report_resumes_an_interrupted_run() {
     let s = read_json(&run.join("summary.json"));
     assert_eq!(s["updates"], 4, "{s}");
     assert_eq!(s["env_steps_trained"], 4096, "{s}");
-    let updates: Vec<u64> = std::fs::read_to_string(run.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["update"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let updates: Vec<u64> = dail_tests::update_numbers(&run);
     assert_eq!(updates, vec![1, 2, 3, 4], "trained again from the start");
     let r = read_json(&report.join("results.json"));
     assert_eq!(r["results"][0]["per_seed_mean"][0], s["eval_mean"]);
