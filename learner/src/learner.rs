@@ -1780,6 +1780,116 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A heartbeat as an actor sends it when its quota of (`version`, `epoch`) is done after
+    /// `sent` fragments.
+    fn waiting(id: u32, tag: u64, version: u64, epoch: u32, sent: u64) -> Heartbeat {
+        Heartbeat {
+            layout_version: LAYOUT_VERSION,
+            actor_id: id,
+            run_tag: tag,
+            state: ActorState::Waiting as u32,
+            policy_version: version,
+            learner_epoch: epoch,
+            fragments_sent: sent,
+            ..Default::default()
+        }
+    }
+
+    use dail_common::transport::InProcess;
+    use dail_common::wire::Heartbeat;
+
+    fn learner_for(run: &str, listen: &str) -> (Learner<InProcess>, TransportSpec, PathBuf) {
+        let dir = std::env::temp_dir().join(run);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cfg = Config::for_task_algo("cartpole", "trpo").unwrap();
+        cfg.actors = 1;
+        // Grace: half of it, 200 ms.
+        cfg.transport.heartbeat_timeout_ms = 400;
+        cfg.transport.listen = listen.into();
+        let spec = TransportSpec::for_run(&cfg, run).unwrap();
+        (
+            Learner::<InProcess>::new(cfg, &dir, run).unwrap(),
+            spec,
+            dir,
+        )
+    }
+
+    /// An actor done with the current version whose last fragment never comes (a bridge died
+    /// with it) has its quota closed after half the heartbeat timeout, the fragment counted
+    /// as lost; within that time it is still in flight and nothing is closed.
+    #[test]
+    fn a_quota_whose_last_fragment_never_comes_is_closed_after_the_grace() {
+        let run = format!("t-lost-tail-{}", std::process::id());
+        let (mut learner, spec, dir) = learner_for(&run, "");
+        let actor = dail_common::transport::ActorPorts::<InProcess>::new(&spec, 0, 64).unwrap();
+        let tag = run_tag(&run);
+        let (version, epoch) = (learner.version, learner.epoch);
+        actor.heartbeat(waiting(0, tag, version, epoch, 1)).unwrap();
+        learner.poll().unwrap();
+        actor.heartbeat(waiting(0, tag, version, epoch, 1)).unwrap();
+        learner.poll().unwrap();
+        assert_eq!(
+            learner.counters.incomplete_quotas, 0,
+            "closed while in flight"
+        );
+        assert_ne!(learner.actors[&0].done_version, Some(version));
+        std::thread::sleep(Duration::from_millis(250));
+        actor.heartbeat(waiting(0, tag, version, epoch, 1)).unwrap();
+        learner.poll().unwrap();
+        assert_eq!(learner.counters.incomplete_quotas, 1);
+        assert_eq!(learner.counters.lost_fragments, 1);
+        assert_eq!(learner.actors[&0].done_version, Some(version));
+        // The same heartbeat of another incarnation's weights closes nothing.
+        let (mut other, _, dir2) = learner_for(&format!("{run}-b"), "");
+        let actor2 = dail_common::transport::ActorPorts::<InProcess>::new(
+            &TransportSpec::for_run(&other.cfg, &format!("{run}-b")).unwrap(),
+            0,
+            64,
+        )
+        .unwrap();
+        let tag2 = run_tag(&format!("{run}-b"));
+        for _ in 0..2 {
+            let hb = waiting(0, tag2, other.version, other.epoch ^ 2, 1);
+            actor2.heartbeat(hb).unwrap();
+            other.poll().unwrap();
+            std::thread::sleep(Duration::from_millis(250));
+        }
+        assert_eq!(other.counters.incomplete_quotas, 0);
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&dir2);
+    }
+
+    /// On a learner host with a bridge the weights go out again to an actor that joins (the
+    /// history sample does not cross hosts) and to one still waiting with older weights
+    /// after half the heartbeat timeout; without a bridge neither happens.
+    #[test]
+    fn weights_are_republished_for_actors_that_lack_them_across_hosts() {
+        for (listen, expect) in [("tcp/127.0.0.1:7447", 2), ("", 0)] {
+            let run = format!("t-republish-{}-{}", expect, std::process::id());
+            let (mut learner, spec, dir) = learner_for(&run, listen);
+            let actor = dail_common::transport::ActorPorts::<InProcess>::new(&spec, 0, 64).unwrap();
+            let tag = run_tag(&run);
+            let epoch = learner.epoch;
+            // Holds no weights yet (version u64::MAX, as an actor reports it).
+            actor
+                .heartbeat(waiting(0, tag, u64::MAX, epoch, 0))
+                .unwrap();
+            learner.poll().unwrap();
+            std::thread::sleep(Duration::from_millis(250));
+            actor
+                .heartbeat(waiting(0, tag, u64::MAX, epoch, 0))
+                .unwrap();
+            learner.poll().unwrap();
+            assert_eq!(
+                learner.counters.weights_republished, expect,
+                "listen '{listen}'"
+            );
+            assert_eq!(learner.counters.actor_joins, 1);
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
     /// The policy step and the value fit run side by side, and every network call splits its
     /// batch over the pool's threads: one TRPO update must come out bit-identical on 1 and 3.
     #[test]
