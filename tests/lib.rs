@@ -134,22 +134,37 @@ pub fn wait_child(
     what: &str,
 ) -> (std::process::ExitStatus, String) {
     use std::io::Read;
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            break s;
-        }
-        if t0.elapsed() > watchdog {
-            let _ = child.kill();
-            panic!("watchdog: {what} still running after {watchdog:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = wait_status(child, watchdog, what, String::new);
     let mut stderr = String::new();
     if let Some(mut e) = child.stderr.take() {
         let _ = e.read_to_string(&mut stderr);
     }
     (status, stderr)
+}
+
+/// Waits for `child` to exit; kills it and fails the test (with `context()` in the message)
+/// when it outlives `watchdog`.
+fn wait_status(
+    child: &mut std::process::Child,
+    watchdog: Duration,
+    what: &str,
+    context: impl Fn() -> String,
+) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            return s;
+        }
+        if t0.elapsed() > watchdog {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "watchdog: {what} still running after {watchdog:?}\n{}",
+                context()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }
 
 /// Writes a run config `toml` as `dir/c.toml` and returns its path.
@@ -192,22 +207,9 @@ pub fn wait_logged(
     watchdog: Duration,
     what: &str,
 ) -> (std::process::ExitStatus, String) {
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            break s;
-        }
-        if t0.elapsed() > watchdog {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "watchdog: {what} still running after {watchdog:?}\n{}",
-                std::fs::read_to_string(log).unwrap_or_default()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    (status, std::fs::read_to_string(log).unwrap_or_default())
+    let read_log = || std::fs::read_to_string(log).unwrap_or_default();
+    let status = wait_status(child, watchdog, what, read_log);
+    (status, read_log())
 }
 
 /// Waits until `path` exists, under a watchdog.

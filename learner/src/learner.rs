@@ -76,6 +76,22 @@ impl ActorInfo {
     }
 }
 
+/// How long the condition `key` names has held: since the first call with this key (`None`,
+/// the condition not holding, or another key starts it again).
+fn held_for<K: PartialEq + Copy>(
+    slot: &mut Option<(K, Instant)>,
+    key: Option<K>,
+    now: Instant,
+) -> Duration {
+    match (key, *slot) {
+        (Some(k), Some((held, since))) if held == k => now.duration_since(since),
+        (key, _) => {
+            *slot = key.map(|k| (k, now));
+            Duration::ZERO
+        }
+    }
+}
+
 /// Result of one [`Learner::poll`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LearnerPoll {
@@ -696,23 +712,13 @@ impl<S: Service> Learner<S> {
                 && hb.learner_epoch == epoch
                 && a.done_version != Some(version);
             let received = a.next_seq.unwrap_or(0);
-            if waiting && hb.fragments_sent > received {
-                // The same shortfall (this version, this count) for the whole grace period.
-                let key = (version, hb.fragments_sent);
-                let since = match a.missing_since {
-                    Some((k, t)) if k == key => t,
-                    _ => {
-                        a.missing_since = Some((key, now));
-                        now
-                    }
-                };
-                if now.duration_since(since) >= grace {
-                    gave_up.push((hb.actor_id, received, hb.fragments_sent));
-                    a.next_seq = Some(hb.fragments_sent);
-                    a.done_version = Some(version);
-                    a.missing_since = None;
-                }
-            } else {
+            // The same shortfall (this version, this count) for the whole grace period.
+            let short =
+                (waiting && hb.fragments_sent > received).then_some((version, hb.fragments_sent));
+            if held_for(&mut a.missing_since, short, now) >= grace {
+                gave_up.push((hb.actor_id, received, hb.fragments_sent));
+                a.next_seq = Some(hb.fragments_sent);
+                a.done_version = Some(version);
                 a.missing_since = None;
             }
             // Waiting with other weights than the current ones: the current weights were lost
@@ -722,22 +728,11 @@ impl<S: Service> Learner<S> {
                 ActorState::from_u32(hb.state),
                 Some(ActorState::Waiting | ActorState::Starting)
             ) && (hb.policy_version != version || hb.learner_epoch != epoch);
-            if behind {
-                // Behind the same current version for the whole grace period.
-                let key = (version, epoch);
-                let since = match a.behind_since {
-                    Some((k, t)) if k == key => t,
-                    _ => {
-                        a.behind_since = Some((key, now));
-                        now
-                    }
-                };
-                if now.duration_since(since) >= grace {
-                    behind_now = true;
-                    a.behind_since = Some((key, now));
-                }
-            } else {
-                a.behind_since = None;
+            // Behind the same current version for the whole grace period.
+            let key = behind.then_some((version, epoch));
+            if held_for(&mut a.behind_since, key, now) >= grace {
+                behind_now = true;
+                a.behind_since = Some(((version, epoch), now));
             }
         })?;
         for (id, received, sent) in gave_up {
