@@ -28,6 +28,9 @@ const LEARNER_START_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long children get to exit after shutdown or Ctrl-C before they are killed.
 pub(crate) const EXIT_GRACE: Duration = Duration::from_secs(15);
 
+/// How long a child's log may stay open after the child exited.
+const LOG_DRAIN: Duration = Duration::from_secs(5);
+
 /// The process-wide Ctrl-C flag; the handler is installed once (`dail report` and `dail demos`
 /// train several runs in one process).
 pub(crate) fn interrupt_flag() -> Result<Arc<AtomicBool>> {
@@ -164,6 +167,11 @@ impl ChildProc {
                 Ok(())
             });
         }
+        Self::start(name, cmd)
+    }
+
+    /// Starts `cmd` (its stderr piped) and forwards its log.
+    fn start(name: &str, mut cmd: Command) -> Result<Self> {
         let mut child = cmd.spawn().with_context(|| format!("starting {name}"))?;
         let stderr = child.stderr.take().expect("piped");
         let last_line = Arc::new(Mutex::new(String::new()));
@@ -228,9 +236,23 @@ impl ChildProc {
         }
     }
 
+    /// Waits for the last lines of its log (call after it exited). A log that stays open
+    /// beyond [`LOG_DRAIN`] (some other process holds its pipe) is left to its thread, with a
+    /// warning, instead of holding up the supervisor forever.
     pub(crate) fn join(&mut self) {
         if let Some(h) = self.forwarder.take() {
-            let _ = h.join();
+            let t0 = Instant::now();
+            while !h.is_finished() && t0.elapsed() < LOG_DRAIN {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if h.is_finished() {
+                let _ = h.join();
+            } else {
+                tracing::warn!(
+                    "{}: its log is still open {LOG_DRAIN:?} after it exited; not waiting for it",
+                    self.name
+                );
+            }
         }
     }
 
@@ -420,6 +442,7 @@ fn supervise(
         .collect::<Result<Vec<_>>>()?;
     let sup = &cfg.supervision;
     let mut learner_restarts = 0u32;
+    let mut summary_seen: Option<Instant> = None;
     let mut actor_restarts = vec![0u32; local_actors];
     let stop_bridge = |bridge: &mut Option<ChildProc>| {
         if let Some(b) = bridge.as_mut() {
@@ -441,7 +464,11 @@ fn supervise(
                 "interrupted (learner {status}); partial results in {dir_s}"
             ));
         }
-        if let Some(status) = learner.try_wait()? {
+        let ended = match learner.try_wait()? {
+            Some(status) => Some(status),
+            None => overdue_teardown(dir, &mut summary_seen, &mut learner),
+        };
+        if let Some(status) = ended {
             learner.join();
             if status.success() {
                 for a in &mut actors {
@@ -575,6 +602,27 @@ fn supervise(
     outcome?;
     let summary: Summary = read_json(&dir.join(SUMMARY_FILE))?;
     print_summary(&summary, quiet)
+}
+
+/// A learner that wrote its summary (its last act) more than [`EXIT_GRACE`] ago and is still
+/// running is stuck in its teardown: it is stopped, and the run counts as finished (exit status
+/// 0), with a warning. `seen`: when this supervisor first saw the summary.
+fn overdue_teardown(
+    dir: &Path,
+    seen: &mut Option<Instant>,
+    learner: &mut ChildProc,
+) -> Option<ExitStatus> {
+    if seen.is_none() && dir.join(SUMMARY_FILE).exists() {
+        *seen = Some(Instant::now());
+    }
+    if seen.is_some_and(|t| t.elapsed() > EXIT_GRACE) {
+        tracing::warn!(
+            "the learner wrote its summary {EXIT_GRACE:?} ago and has not exited: stopping it"
+        );
+        let _ = learner.wait_for_exit(Duration::ZERO);
+        return Some(std::os::unix::process::ExitStatusExt::from_raw(0));
+    }
+    None
 }
 
 /// File through which `dail scale` asks a running supervisor for another actor count.
@@ -730,6 +778,32 @@ mod tests {
 
     /// Empty demo paths take the expert's files, or with `[demos] wrong_expert` the random
     /// policy's, by domain; a path the user gave stays (made absolute).
+    /// A child that exits while another process still holds its stderr open (here its own
+    /// background `sleep`) does not hold up `join` beyond the log's drain time; its lines up
+    /// to then are kept. (Before: `join` waited for the pipe's end, i.e. for the `sleep`.)
+    #[test]
+    fn join_does_not_wait_for_a_log_held_open_by_another_process() {
+        let mut cmd = Command::new("sh");
+        cmd.args(["-c", "echo last words >&2; sleep 121 >&2 & exit 0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        let mut child = ChildProc::start("held", cmd).unwrap();
+        child.go_live();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let status = child.wait_for_exit(Duration::from_secs(60));
+            tx.send((status, child.error_line())).unwrap();
+        });
+        // Watchdog: well past LOG_DRAIN, far short of the sleep.
+        let (status, line) = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("join waited for the held-open log");
+        assert!(status.success());
+        assert_eq!(line, "last words");
+        let _ = Command::new("pkill").args(["-xf", "sleep 121"]).status();
+    }
+
     #[test]
     fn wrong_expert_takes_the_random_episodes_of_each_domain() {
         let cwd = std::env::current_dir().unwrap();
