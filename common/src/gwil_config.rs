@@ -56,6 +56,13 @@ pub struct GwilConfig {
     /// pole cos and sin). `M_ij` is the squared Euclidean distance between expert point `i`'s
     /// and learner point `j`'s selected coordinates, scaled to a maximum of 1.
     pub fused_learner_coords: Vec<usize>,
+    /// Fused GW: a factor for each coordinate of `fused_expert_coords`, applied before the
+    /// comparison (empty: every factor 1). It puts quantities of other ranges on one footing
+    /// (an angular velocity of up to 9 rad/s beside a cosine: `0.125`) or flips a sign where
+    /// the two domains measure an angle from opposite ends.
+    pub fused_expert_scale: Vec<f64>,
+    /// Fused GW: a factor for each coordinate of `fused_learner_coords` (empty: every factor 1).
+    pub fused_learner_scale: Vec<f64>,
 }
 
 /// The weights of a trajectory's points.
@@ -112,6 +119,8 @@ impl Default for GwilConfig {
             fused_alpha: 1.0,
             fused_expert_coords: Vec::new(),
             fused_learner_coords: Vec::new(),
+            fused_expert_scale: Vec::new(),
+            fused_learner_scale: Vec::new(),
         }
     }
 }
@@ -168,6 +177,28 @@ impl GwilConfig {
                 ));
             }
         }
+        for (name, scale, coords) in [
+            (
+                "fused_expert_scale",
+                &self.fused_expert_scale,
+                &self.fused_expert_coords,
+            ),
+            (
+                "fused_learner_scale",
+                &self.fused_learner_scale,
+                &self.fused_learner_coords,
+            ),
+        ] {
+            if !scale.is_empty() && scale.len() != coords.len() {
+                return bad(format!(
+                    "{name}` must be empty or have one factor per coordinate ({}), got {scale:?}",
+                    coords.len()
+                ));
+            }
+            if let Some(x) = scale.iter().find(|x| !x.is_finite()) {
+                return bad(format!("{name}` factors must be finite, got {x}"));
+            }
+        }
         for (name, v) in [("max_iter", self.max_iter), ("stride", self.stride)] {
             if v == 0 {
                 return bad(format!("{name}` must be at least 1"));
@@ -209,6 +240,25 @@ mod tests {
             ..ok.clone()
         };
         assert!(unpaired.validate().is_err());
+        let short_scale = GwilConfig {
+            fused_learner_scale: vec![1.0],
+            ..ok.clone()
+        };
+        assert!(short_scale
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("fused_learner_scale"));
+        let nan_scale = GwilConfig {
+            fused_expert_scale: vec![1.0, f64::NAN],
+            ..ok.clone()
+        };
+        assert!(nan_scale.validate().is_err());
+        let scaled = GwilConfig {
+            fused_expert_scale: vec![-1.0, 0.5],
+            ..ok.clone()
+        };
+        assert!(scaled.validate().is_ok());
         let out = GwilConfig {
             fused_alpha: 1.5,
             ..ok

@@ -118,7 +118,8 @@ pub struct Gwil {
     expert_distances: Matrix,
     /// Its points' weights.
     expert_weights: Vec<f64>,
-    /// Its points' coordinates shared with the learner domain (fused GW only).
+    /// Its points' coordinates shared with the learner domain, each times its
+    /// `fused_expert_scale` factor (fused GW only).
     expert_shared: Vec<Vec<f64>>,
     /// Its number of points.
     expert_points: usize,
@@ -186,7 +187,13 @@ impl Gwil {
             expert_weights: weights(&points, cfg.weights),
             expert_shared: points
                 .iter()
-                .map(|x| cfg.fused_expert_coords.iter().map(|&k| x[k]).collect())
+                .map(|x| {
+                    cfg.fused_expert_coords
+                        .iter()
+                        .enumerate()
+                        .map(|(n, &k)| x[k] * factor(&cfg.fused_expert_scale, n))
+                        .collect()
+                })
                 .collect(),
             expert_distances: scaled_distances(&points),
             cfg,
@@ -409,14 +416,20 @@ impl Gwil {
     }
 
     /// Fused GW's feature cost: squared Euclidean distances between the expert's and the
-    /// learner's shared coordinates, scaled to a maximum of 1 (left as is when all are 0).
+    /// learner's shared coordinates (each times its scale factor), scaled to a maximum of 1
+    /// (left as is when all are 0).
     fn feature_cost(&self, points: &[Vec<f64>]) -> Matrix {
         let lc = &self.cfg.fused_learner_coords;
+        let ls = &self.cfg.fused_learner_scale;
         let mut m = Matrix::from_fn(self.expert_points, points.len(), |i, j| {
             self.expert_shared[i]
                 .iter()
                 .zip(lc)
-                .map(|(e, &k)| (e - points[j][k]) * (e - points[j][k]))
+                .enumerate()
+                .map(|(n, (e, &k))| {
+                    let d = e - points[j][k] * factor(ls, n);
+                    d * d
+                })
                 .sum::<f64>()
         });
         let max = m.as_slice().iter().copied().fold(0.0, f64::max);
@@ -452,6 +465,11 @@ impl Gwil {
             .map(|&r| ((r - mean) / (1e-5 + std)) as f32)
             .collect()
     }
+}
+
+/// The `n`-th factor of a `fused_*_scale` list (1 when the list is empty).
+fn factor(scale: &[f64], n: usize) -> f64 {
+    scale.get(n).copied().unwrap_or(1.0)
 }
 
 /// A trajectory point: the observation, then (if `with_action`) the action — clipped to the
@@ -849,6 +867,19 @@ mod tests {
             "{fused_same} vs {fused_mirror}"
         );
         assert!((fused_same + loss).abs() < 1e-5, "{fused_same} vs {loss}");
+        // A learner domain that measures the second coordinate with the other sign: a factor
+        // of −1 makes the mirror image the match, and the same trajectory the mismatch.
+        let flipped = GwilConfig {
+            fused_learner_scale: vec![1.0, -1.0],
+            ..fused.clone()
+        };
+        let (flipped_same, _) = total(&flipped, &same);
+        let (flipped_mirror, _) = total(&flipped, &mirror);
+        assert!((flipped_mirror - fused_same).abs() < 1e-6);
+        assert!(
+            flipped_mirror > flipped_same + 1e-3,
+            "{flipped_mirror} vs {flipped_same}"
+        );
         // A coordinate the learner domain does not have is refused.
         let bad = GwilConfig {
             fused_learner_coords: vec![0, 7],
