@@ -749,11 +749,17 @@ impl Config {
         // the angle from upright: the pendulum's `orientation` (obs 0, 1), the cart-pole's pole
         // (obs 1, 2), the acrobot's upper and lower link (obs 2, 0 and 3, 1; both links are
         // world-frame orientations, so a one-link pendulum is an acrobot with both links at its
-        // angle). Only fused GW (`[gwil] fused_alpha` below 1) reads them.
+        // angle). Pendulum → cart-pole also pairs the hinge velocities (the pendulum's obs 2,
+        // the pole's obs 4; both about the same axis, in rad/s), each times 1/8 (the expert's
+        // reach 8.8 rad/s) beside the cosines: without them the learner spun the pole round and
+        // round on two of five held-out seeds (`docs/gwil.md`). Only fused GW (`[gwil]
+        // fused_alpha` below 1) reads them.
         match name {
             "dmc-pendulum-cartpole" => {
-                c.gwil.fused_expert_coords = vec![0, 1];
-                c.gwil.fused_learner_coords = vec![1, 2];
+                c.gwil.fused_expert_coords = vec![0, 1, 2];
+                c.gwil.fused_learner_coords = vec![1, 2, 4];
+                c.gwil.fused_expert_scale = vec![1.0, 1.0, 0.125];
+                c.gwil.fused_learner_scale = vec![1.0, 1.0, 0.125];
             }
             "dmc-pendulum-acrobot" => {
                 c.gwil.fused_expert_coords = vec![0, 1, 0, 1];

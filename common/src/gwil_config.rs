@@ -213,13 +213,15 @@ mod tests {
     use super::*;
     use crate::config::Config;
 
-    /// Fused GW is refused without the exact solver or with unpaired coordinates; the
-    /// `dmc-pendulum-cartpole` task pairs the pole angle by default.
+    /// Fused GW is refused without the exact solver, with unpaired coordinates or with
+    /// factors that do not fit them; the `dmc-pendulum-cartpole` task pairs the pole angle and
+    /// its velocity by default.
     #[test]
     fn fused_gw_needs_the_exact_solver_and_paired_coordinates() {
         let c = Config::for_task_algo("dmc-pendulum-cartpole", "gwil").unwrap();
-        assert_eq!(c.gwil.fused_expert_coords, vec![0, 1]);
-        assert_eq!(c.gwil.fused_learner_coords, vec![1, 2]);
+        assert_eq!(c.gwil.fused_expert_coords, vec![0, 1, 2]);
+        assert_eq!(c.gwil.fused_learner_coords, vec![1, 2, 4]);
+        assert_eq!(c.gwil.fused_learner_scale, vec![1.0, 1.0, 0.125]);
         assert_eq!(c.gwil.fused_alpha, 1.0, "plain GWIL unless asked");
         let ok = GwilConfig {
             fused_alpha: 0.5,
