@@ -868,6 +868,7 @@ mod tests {
             actors_dropped: None,
             weights_republished: None,
             incomplete_quotas: None,
+            eval_requests_resent: None,
             learner_peak_rss_mib: None,
             final_eval_seconds: None,
         }

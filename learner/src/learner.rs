@@ -61,6 +61,11 @@ struct ActorInfo {
     /// Since when (or since the last republication) its heartbeats say it waits with other
     /// weights (version, epoch) than the current ones.
     behind_since: Option<((u64, u32), Instant)>,
+    /// Since when (or since the last request) its heartbeats say it idles under the current
+    /// epoch while evaluation episodes handed to it have not come back, for which
+    /// (evaluation id, episodes left): the request may have been lost on its way to another
+    /// host.
+    idle_with_eval_since: Option<((u64, usize), Instant)>,
 }
 
 impl ActorInfo {
@@ -72,6 +77,7 @@ impl ActorInfo {
             env_steps: 0,
             missing_since: None,
             behind_since: None,
+            idle_with_eval_since: None,
         }
     }
 }
@@ -89,6 +95,41 @@ fn held_for<K: PartialEq + Copy>(
             *slot = key.map(|k| (k, now));
             Duration::ZERO
         }
+    }
+}
+
+/// The shares of an evaluation request for `episodes` of one actor: one per run of
+/// consecutive episode numbers.
+fn eval_shares(actor: u32, episodes: &[u32]) -> Vec<EvalShare> {
+    let mut shares = vec![];
+    let mut start = 0;
+    for i in 1..=episodes.len() {
+        if i == episodes.len() || episodes[i] != episodes[i - 1] + 1 {
+            shares.push(EvalShare {
+                actor_id: actor,
+                first: episodes[start],
+                count: (i - start) as u32,
+                reserved: 0,
+            });
+            start = i;
+        }
+    }
+    shares
+}
+
+/// The header of a request for episodes of `ev`.
+fn eval_request(ev: &PendingEval, run_tag: u64, epoch: u32) -> EvalRequest {
+    EvalRequest {
+        layout_version: LAYOUT_VERSION,
+        policy_form: ev.form as u32,
+        run_tag,
+        learner_epoch: epoch,
+        domain: EvalDomain::Learner as u32,
+        eval_id: ev.id,
+        policy_version: ev.version,
+        seed: ev.seed,
+        episodes: ev.outcomes.len() as u32,
+        reserved: 0,
     }
 }
 
@@ -122,6 +163,8 @@ struct Counters {
     weights_republished: u64,
     /// Quotas closed without their last fragments (lost on the way).
     incomplete_quotas: u64,
+    /// Evaluation shares asked for again of an actor that idled without them.
+    eval_requests_resent: u64,
 }
 
 /// Why the learner asked for an evaluation, and what waits for its result.
@@ -498,33 +541,30 @@ impl<S: Service> Learner<S> {
                 .entry(actor)
                 .or_default()
                 .extend_from_slice(chunk);
-            // One share per run of consecutive episodes.
-            let mut start = 0;
-            for i in 1..=chunk.len() {
-                if i == chunk.len() || chunk[i] != chunk[i - 1] + 1 {
-                    shares.push(EvalShare {
-                        actor_id: actor,
-                        first: chunk[start],
-                        count: (i - start) as u32,
-                        reserved: 0,
-                    });
-                    start = i;
-                }
-            }
+            shares.extend(eval_shares(actor, chunk));
         }
-        let header = EvalRequest {
-            layout_version: LAYOUT_VERSION,
-            policy_form: ev.form as u32,
-            run_tag: self.run_tag,
-            learner_epoch: self.epoch,
-            domain: EvalDomain::Learner as u32,
-            eval_id: ev.id,
-            policy_version: ev.version,
-            seed: ev.seed,
-            episodes: ev.outcomes.len() as u32,
-            reserved: 0,
-        };
+        let header = eval_request(ev, self.run_tag, self.epoch);
         self.ports.request_eval(header, &shares)?;
+        Ok(())
+    }
+
+    /// Asks `actor` again for the episodes of the pending evaluation it has not reported.
+    fn request_eval_again(&mut self, actor: u32) -> Result<(), LearnerError> {
+        let Some(ev) = self.eval.as_ref() else {
+            return Ok(());
+        };
+        let Some(left) = ev.assigned.get(&actor).filter(|l| !l.is_empty()) else {
+            return Ok(());
+        };
+        tracing::warn!(
+            actor,
+            episodes = left.len(),
+            "an idle actor has not reported its evaluation episodes: asked again"
+        );
+        let shares = eval_shares(actor, left);
+        let header = eval_request(ev, self.run_tag, self.epoch);
+        self.ports.request_eval(header, &shares)?;
+        self.counters.eval_requests_resent += 1;
         Ok(())
     }
 
@@ -688,7 +728,9 @@ impl<S: Service> Learner<S> {
         let grace = Duration::from_millis(self.cfg.transport.heartbeat_timeout_ms / 2);
         let mut gave_up = vec![];
         let mut behind_now = false;
+        let mut ask_again = vec![];
         let actors = &mut self.actors;
+        let eval = &self.eval;
         self.ports.drain_heartbeats(|hb| {
             if hb.run_tag != tag || hb.layout_version != LAYOUT_VERSION {
                 return;
@@ -734,7 +776,29 @@ impl<S: Service> Learner<S> {
                 behind_now = true;
                 a.behind_since = Some(((version, epoch), now));
             }
+            // Idle under this epoch while episodes of the pending evaluation handed to it have
+            // not come back: the request never reached it (published before the bridge of
+            // another host had connected to this learner, e.g. right after a restart). After
+            // half the heartbeat timeout it is asked again for what it still owes; an episode
+            // that comes back twice counts once.
+            let idle = ActorState::from_u32(hb.state) == Some(ActorState::Waiting)
+                && hb.learner_epoch == epoch;
+            let owed = eval.as_ref().and_then(|ev| {
+                let left = ev.assigned.get(&hb.actor_id).map_or(0, Vec::len);
+                (idle && left > 0).then_some((ev.id, left))
+            });
+            if let Some(key) = owed {
+                if held_for(&mut a.idle_with_eval_since, Some(key), now) >= grace {
+                    ask_again.push(hb.actor_id);
+                    a.idle_with_eval_since = Some((key, now));
+                }
+            } else {
+                a.idle_with_eval_since = None;
+            }
         })?;
+        for id in ask_again {
+            self.request_eval_again(id)?;
+        }
         for (id, received, sent) in gave_up {
             let n = sent - received;
             tracing::warn!(
@@ -1207,6 +1271,7 @@ impl<S: Service> Learner<S> {
                     "actor_joins": c.actor_joins, "actors_dropped": c.actors_dropped,
                     "weights_republished": c.weights_republished,
                     "incomplete_quotas": c.incomplete_quotas,
+                    "eval_requests_resent": c.eval_requests_resent,
                 },
                 "value_adam_t": self.trpo.value_opt.t,
                 "normalizer": self.rms,
@@ -1427,6 +1492,7 @@ impl<S: Service> Learner<S> {
             actors_dropped: cm["actors_dropped"].as_u64().unwrap_or(0),
             weights_republished: cm["weights_republished"].as_u64().unwrap_or(0),
             incomplete_quotas: cm["incomplete_quotas"].as_u64().unwrap_or(0),
+            eval_requests_resent: cm["eval_requests_resent"].as_u64().unwrap_or(0),
         };
         self.trpo.policy = policy;
         self.trpo.value = value;
@@ -1515,6 +1581,7 @@ impl<S: Service> Learner<S> {
             actors_dropped: Some(self.counters.actors_dropped),
             weights_republished: Some(self.counters.weights_republished),
             incomplete_quotas: Some(self.counters.incomplete_quotas),
+            eval_requests_resent: Some(self.counters.eval_requests_resent),
             learner_peak_rss_mib: Some(crate::run_files::peak_rss_mib()),
             final_eval_seconds: Some(eval_seconds),
         };
@@ -1853,6 +1920,73 @@ mod tests {
         assert_eq!(other.counters.incomplete_quotas, 0);
         let _ = std::fs::remove_dir_all(&dir);
         let _ = std::fs::remove_dir_all(&dir2);
+    }
+
+    /// An actor that idles under the current epoch while evaluation episodes handed to it
+    /// have not come back (the request lost on the way to its host) is asked again for just
+    /// those, after half the heartbeat timeout and not before; an episode it reported is not
+    /// asked for again, and a result that comes twice counts once.
+    #[test]
+    fn a_lost_evaluation_request_is_sent_again_to_an_idle_actor() {
+        let run = format!("t-eval-again-{}", std::process::id());
+        let (mut learner, spec, dir) = learner_for(&run, "tcp/127.0.0.1:7447");
+        let actor = dail_common::transport::ActorPorts::<InProcess>::new(&spec, 0, 64).unwrap();
+        let tag = run_tag(&run);
+        let (version, epoch) = (learner.version, learner.epoch);
+        let hb = || actor.heartbeat(waiting(0, tag, version, epoch, 0)).unwrap();
+        hb();
+        learner.poll().unwrap();
+        let purpose = EvalPurpose::Periodic {
+            record: serde_json::json!({}),
+        };
+        learner
+            .start_eval(purpose, PolicyForm::Policy, 4, 9)
+            .unwrap();
+        let asked = |actor: &dail_common::transport::ActorPorts<InProcess>| {
+            let mut episodes = vec![];
+            actor
+                .drain_eval_requests(|_, shares| {
+                    for s in shares.iter().filter(|s| s.actor_id == 0) {
+                        episodes.extend(s.first..s.first + s.count);
+                    }
+                })
+                .unwrap();
+            episodes
+        };
+        assert_eq!(asked(&actor), vec![0, 1, 2, 3], "the first request");
+        // Episode 1 comes back; the request for the others is "lost" (never run).
+        let eval_id = learner.eval.as_ref().unwrap().id;
+        let result = |episode: u32| EvalEpisode {
+            layout_version: LAYOUT_VERSION,
+            actor_id: 0,
+            run_tag: tag,
+            learner_epoch: epoch,
+            episode,
+            eval_id,
+            episode_return: 10.0,
+            length: 10,
+            success: NO_SUCCESS_FLAG,
+        };
+        actor.send_eval_result(result(1)).unwrap();
+        hb();
+        learner.poll().unwrap();
+        hb();
+        learner.poll().unwrap();
+        assert_eq!(learner.counters.eval_requests_resent, 0, "asked again too soon");
+        assert!(asked(&actor).is_empty());
+        std::thread::sleep(Duration::from_millis(250));
+        hb();
+        learner.poll().unwrap();
+        assert_eq!(learner.counters.eval_requests_resent, 1);
+        assert_eq!(asked(&actor), vec![0, 2, 3], "only what it still owes");
+        // Both copies of episode 1 and the rest come back: the evaluation completes once.
+        for e in [1, 0, 2, 3, 3] {
+            actor.send_eval_result(result(e)).unwrap();
+        }
+        hb();
+        learner.poll().unwrap();
+        assert!(learner.eval.is_none(), "the evaluation completed");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// On a learner host with a bridge the weights go out again to an actor that joins (the

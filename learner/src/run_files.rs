@@ -200,6 +200,11 @@ pub struct Summary {
     /// before it was recorded.
     #[serde(default)]
     pub incomplete_quotas: Option<u64>,
+    /// Evaluation shares asked for again of an actor that idled without reporting them (the
+    /// request lost on its way to another host); `null` in summaries written before it was
+    /// recorded.
+    #[serde(default)]
+    pub eval_requests_resent: Option<u64>,
     /// Peak resident memory of the learner process, MiB (`getrusage` `ru_maxrss`); `null` in
     /// summaries written before it was recorded.
     #[serde(default)]
