@@ -1972,7 +1972,10 @@ mod tests {
         learner.poll().unwrap();
         hb();
         learner.poll().unwrap();
-        assert_eq!(learner.counters.eval_requests_resent, 0, "asked again too soon");
+        assert_eq!(
+            learner.counters.eval_requests_resent, 0,
+            "asked again too soon"
+        );
         assert!(asked(&actor).is_empty());
         std::thread::sleep(Duration::from_millis(250));
         hb();
