@@ -869,6 +869,7 @@ mod tests {
             weights_republished: None,
             incomplete_quotas: None,
             eval_requests_resent: None,
+            lost_versions: None,
             learner_peak_rss_mib: None,
             final_eval_seconds: None,
         }

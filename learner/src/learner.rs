@@ -165,6 +165,8 @@ struct Counters {
     incomplete_quotas: u64,
     /// Evaluation shares asked for again of an actor that idled without them.
     eval_requests_resent: u64,
+    /// Policy versions none of whose fragments arrived (every quota closed without them).
+    lost_versions: u64,
 }
 
 /// Why the learner asked for an evaluation, and what waits for its result.
@@ -946,14 +948,31 @@ impl<S: Service> Learner<S> {
             self.no_actor_since = None;
         }
 
-        let complete = !self.stopping
-            && self.eval.is_none()
-            && !self.batch.is_empty()
-            && !self.actors.is_empty()
+        let all_done = !self.actors.is_empty()
             && self
                 .actors
                 .values()
                 .all(|a| a.done_version == Some(self.version));
+        if !self.stopping && self.eval.is_none() && all_done && self.batch.is_empty() {
+            // Every quota of this version was closed and none of its fragments came (lost on
+            // the way, e.g. sent before a bridge had connected to a restarted learner): nothing
+            // to train on, and every actor waits for new weights. They get a fresh quota under
+            // the next version number with the unchanged parameters, as after a rolled-back
+            // update.
+            tracing::warn!(
+                "no fragment of version {} arrived: the same weights go out as version {}",
+                self.version,
+                self.version + 1
+            );
+            self.counters.lost_versions += 1;
+            self.version += 1;
+            for a in self.actors.values_mut() {
+                a.done_version = None;
+            }
+            self.publish(false)?;
+            return Ok(LearnerPoll::Progress);
+        }
+        let complete = !self.stopping && self.eval.is_none() && !self.batch.is_empty() && all_done;
         if !complete {
             return Ok(if progressed {
                 LearnerPoll::Progress
@@ -1272,6 +1291,7 @@ impl<S: Service> Learner<S> {
                     "weights_republished": c.weights_republished,
                     "incomplete_quotas": c.incomplete_quotas,
                     "eval_requests_resent": c.eval_requests_resent,
+                    "lost_versions": c.lost_versions,
                 },
                 "value_adam_t": self.trpo.value_opt.t,
                 "normalizer": self.rms,
@@ -1493,6 +1513,7 @@ impl<S: Service> Learner<S> {
             weights_republished: cm["weights_republished"].as_u64().unwrap_or(0),
             incomplete_quotas: cm["incomplete_quotas"].as_u64().unwrap_or(0),
             eval_requests_resent: cm["eval_requests_resent"].as_u64().unwrap_or(0),
+            lost_versions: cm["lost_versions"].as_u64().unwrap_or(0),
         };
         self.trpo.policy = policy;
         self.trpo.value = value;
@@ -1582,6 +1603,7 @@ impl<S: Service> Learner<S> {
             weights_republished: Some(self.counters.weights_republished),
             incomplete_quotas: Some(self.counters.incomplete_quotas),
             eval_requests_resent: Some(self.counters.eval_requests_resent),
+            lost_versions: Some(self.counters.lost_versions),
             learner_peak_rss_mib: Some(crate::run_files::peak_rss_mib()),
             final_eval_seconds: Some(eval_seconds),
         };
@@ -1901,7 +1923,18 @@ mod tests {
         learner.poll().unwrap();
         assert_eq!(learner.counters.incomplete_quotas, 1);
         assert_eq!(learner.counters.lost_fragments, 1);
-        assert_eq!(learner.actors[&0].done_version, Some(version));
+        // That was the version's only fragment: nothing to train on, so the same weights go
+        // out as the next version, a fresh quota for every actor.
+        assert_eq!(learner.counters.lost_versions, 1);
+        assert_eq!(learner.version, version + 1);
+        assert_eq!(learner.actors[&0].done_version, None);
+        let mut got = None;
+        actor
+            .latest_weights(|h, _| got = Some((h.policy_version, h.steps_per_env)))
+            .unwrap();
+        let (got_version, quota) = got.expect("weights published");
+        assert_eq!(got_version, version + 1);
+        assert!(quota > 0);
         // The same heartbeat of another incarnation's weights closes nothing.
         let (mut other, _, dir2) = learner_for(&format!("{run}-b"), "");
         let actor2 = dail_common::transport::ActorPorts::<InProcess>::new(

@@ -205,6 +205,11 @@ pub struct Summary {
     /// recorded.
     #[serde(default)]
     pub eval_requests_resent: Option<u64>,
+    /// Policy versions none of whose fragments arrived (every actor's quota closed without
+    /// them); the same parameters then went out again under the next version number. `null`
+    /// in summaries written before it was recorded.
+    #[serde(default)]
+    pub lost_versions: Option<u64>,
     /// Peak resident memory of the learner process, MiB (`getrusage` `ru_maxrss`); `null` in
     /// summaries written before it was recorded.
     #[serde(default)]
