@@ -252,12 +252,16 @@ mod tests {
             .to_string()
             .contains("fused_learner_scale"));
         let nan_scale = GwilConfig {
-            fused_expert_scale: vec![1.0, f64::NAN],
+            fused_expert_scale: vec![1.0, f64::NAN, 1.0],
             ..ok.clone()
         };
-        assert!(nan_scale.validate().is_err());
+        assert!(nan_scale
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("finite"));
         let scaled = GwilConfig {
-            fused_expert_scale: vec![-1.0, 0.5],
+            fused_expert_scale: vec![-1.0, -1.0, 0.5],
             ..ok.clone()
         };
         assert!(scaled.validate().is_ok());
