@@ -187,13 +187,7 @@ impl Gwil {
             expert_weights: weights(&points, cfg.weights),
             expert_shared: points
                 .iter()
-                .map(|x| {
-                    cfg.fused_expert_coords
-                        .iter()
-                        .enumerate()
-                        .map(|(n, &k)| x[k] * factor(&cfg.fused_expert_scale, n))
-                        .collect()
-                })
+                .map(|x| shared_coords(x, &cfg.fused_expert_coords, &cfg.fused_expert_scale))
                 .collect(),
             expert_distances: scaled_distances(&points),
             cfg,
@@ -419,17 +413,21 @@ impl Gwil {
     /// learner's shared coordinates (each times its scale factor), scaled to a maximum of 1
     /// (left as is when all are 0).
     fn feature_cost(&self, points: &[Vec<f64>]) -> Matrix {
-        let lc = &self.cfg.fused_learner_coords;
-        let ls = &self.cfg.fused_learner_scale;
+        let shared: Vec<Vec<f64>> = points
+            .iter()
+            .map(|x| {
+                shared_coords(
+                    x,
+                    &self.cfg.fused_learner_coords,
+                    &self.cfg.fused_learner_scale,
+                )
+            })
+            .collect();
         let mut m = Matrix::from_fn(self.expert_points, points.len(), |i, j| {
             self.expert_shared[i]
                 .iter()
-                .zip(lc)
-                .enumerate()
-                .map(|(n, (e, &k))| {
-                    let d = e - points[j][k] * factor(ls, n);
-                    d * d
-                })
+                .zip(&shared[j])
+                .map(|(e, l)| (e - l) * (e - l))
                 .sum::<f64>()
         });
         let max = m.as_slice().iter().copied().fold(0.0, f64::max);
@@ -467,9 +465,14 @@ impl Gwil {
     }
 }
 
-/// The `n`-th factor of a `fused_*_scale` list (1 when the list is empty).
-fn factor(scale: &[f64], n: usize) -> f64 {
-    scale.get(n).copied().unwrap_or(1.0)
+/// A point's coordinates named by `coords`, each times its factor in `scale` (1 when `scale`
+/// is empty): what fused GW compares across the domains.
+fn shared_coords(point: &[f64], coords: &[usize], scale: &[f64]) -> Vec<f64> {
+    coords
+        .iter()
+        .enumerate()
+        .map(|(n, &k)| point[k] * scale.get(n).copied().unwrap_or(1.0))
+        .collect()
 }
 
 /// A trajectory point: the observation, then (if `with_action`) the action — clipped to the

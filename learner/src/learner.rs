@@ -550,6 +550,17 @@ impl<S: Service> Learner<S> {
         Ok(())
     }
 
+    /// A fresh quota for every actor under the next version number, the parameters unchanged
+    /// and the batch discarded (after a rolled-back update, or a version none of whose
+    /// fragments came). The caller publishes.
+    fn next_version_unchanged(&mut self) {
+        self.version += 1;
+        self.batch.clear();
+        for a in self.actors.values_mut() {
+            a.done_version = None;
+        }
+    }
+
     /// Asks `actor` again for the episodes of the pending evaluation it has not reported.
     fn request_eval_again(&mut self, actor: u32) -> Result<(), LearnerError> {
         let Some(ev) = self.eval.as_ref() else {
@@ -789,13 +800,9 @@ impl<S: Service> Learner<S> {
                 let left = ev.assigned.get(&hb.actor_id).map_or(0, Vec::len);
                 (idle && left > 0).then_some((ev.id, left))
             });
-            if let Some(key) = owed {
-                if held_for(&mut a.idle_with_eval_since, Some(key), now) >= grace {
-                    ask_again.push(hb.actor_id);
-                    a.idle_with_eval_since = Some((key, now));
-                }
-            } else {
-                a.idle_with_eval_since = None;
+            if held_for(&mut a.idle_with_eval_since, owed, now) >= grace {
+                ask_again.push(hb.actor_id);
+                a.idle_with_eval_since = owed.map(|key| (key, now));
             }
         })?;
         for id in ask_again {
@@ -965,10 +972,7 @@ impl<S: Service> Learner<S> {
                 self.version + 1
             );
             self.counters.lost_versions += 1;
-            self.version += 1;
-            for a in self.actors.values_mut() {
-                a.done_version = None;
-            }
+            self.next_version_unchanged();
             self.publish(false)?;
             return Ok(LearnerPoll::Progress);
         }
@@ -1030,11 +1034,7 @@ impl<S: Service> Learner<S> {
                     update = self.counters.updates + 1,
                     "update skipped and rolled back: {why}"
                 );
-                self.version += 1;
-                self.batch.clear();
-                for a in self.actors.values_mut() {
-                    a.done_version = None;
-                }
+                self.next_version_unchanged();
                 return Ok(());
             }
         };
