@@ -15,7 +15,10 @@ pub enum ActorError {
     #[error("demos")]
     Demos(#[source] crate::expert::ExpertError),
     /// `dail demos --scripted` for an env without a hand-made expert.
-    #[error("no scripted expert for {0} (only dm_control/pendulum-swingup-v0 has one)")]
+    #[error(
+        "no scripted expert for {0} (only dm_control/pendulum-swingup-v0 and \
+         dm_control/acrobot-swingup-v0 have one)"
+    )]
     NoScriptedExpert(String),
     /// Weights of the wrong shape or another run arrived.
     #[error("actor {actor}: {msg}")]

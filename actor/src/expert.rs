@@ -230,8 +230,9 @@ pub fn collect(
     })
 }
 
-/// Rolls out the hand-made swing-up controller ([`crate::swingup_controller`]) in
-/// dm_control's pendulum swing-up until `episodes` successes (at most `max_attempts`).
+/// Rolls out a hand-made expert until `episodes` successes (at most `max_attempts`): the
+/// swing-up controller ([`crate::swingup_controller`]) in dm_control's pendulum swing-up, the
+/// planner ([`crate::acrobot_planner`], its noise from a stream of `seed`) in the acrobot's.
 pub fn collect_scripted(
     env_id: &str,
     episodes: usize,
@@ -239,19 +240,40 @@ pub fn collect_scripted(
     seed: u64,
     source: &str,
 ) -> Result<Collected, ActorError> {
-    if env_id != "dm_control/pendulum-swingup-v0" {
-        return Err(ActorError::NoScriptedExpert(env_id.to_string()));
+    let run = |choose: &mut dyn FnMut(&[f32], &mut [f32])| {
+        collect_with(
+            env_id,
+            &AdroitDomain::NOMINAL,
+            episodes,
+            max_attempts,
+            seed,
+            source,
+            Keep::Successes,
+            choose,
+        )
+    };
+    match env_id {
+        crate::env::dmc::pendulum::ID => run(&mut |obs, a| {
+            a[0] = crate::swingup_controller::pendulum_swingup_action(obs);
+        }),
+        crate::env::dmc::acrobot::ID => {
+            let rng = stream(seed, u64::MAX - 9, purpose::ACTION, 0);
+            let mut planner = crate::acrobot_planner::AcrobotPlanner::new(rng)?;
+            let mut failed = None;
+            let c = run(&mut |obs, a| match planner.act(obs) {
+                Ok(u) => a[0] = u,
+                Err(e) => {
+                    a[0] = 0.0;
+                    failed.get_or_insert(e);
+                }
+            });
+            match failed {
+                Some(e) => Err(e.into()),
+                None => c,
+            }
+        }
+        _ => Err(ActorError::NoScriptedExpert(env_id.to_string())),
     }
-    collect_with(
-        env_id,
-        &AdroitDomain::NOMINAL,
-        episodes,
-        max_attempts,
-        seed,
-        source,
-        Keep::Successes,
-        |obs, a| a[0] = crate::swingup_controller::pendulum_swingup_action(obs),
-    )
 }
 
 /// Rolls out a DAPG expert policy with its mean actions in `env_id` and `domain` until

@@ -5,9 +5,12 @@
 //!   memory, weights from the learner;
 //! - [`eval`]: deterministic evaluation episodes;
 //! - [`expert`]: expert demonstrations (successful episodes only);
+//! - [`swingup_controller`], [`acrobot_planner`]: the hand-made experts of dm_control's pendulum
+//!   and acrobot swing-ups;
 //! - [`seeding`]: the per-actor, per-env random streams.
 //!
 //! Architecture Invariant: the actor never updates a network; it only loads weights it receives.
+pub mod acrobot_planner;
 pub mod env;
 pub mod error;
 pub mod eval;

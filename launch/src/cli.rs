@@ -483,9 +483,10 @@ pub struct DemosArgs {
     /// dm_control).
     #[arg(long, conflicts_with = "dapg")]
     pub run: Option<PathBuf>,
-    /// dmc-pendulum: record the hand-made swing-up controller (energy pumping, then a PD
-    /// catch) instead of a TRPO expert, which does not learn this sparse-reward task in its
-    /// budget.
+    /// Record a hand-made expert instead of a TRPO one: dmc-pendulum, the swing-up controller
+    /// (energy pumping, then a PD catch; TRPO does not learn this sparse-reward task in its
+    /// budget); dmc-acrobot, a sampling planner on the env's own simulator with an LQR catch
+    /// (TRPO's expert touches the target but never holds the arm up; about 22 s an episode).
     #[arg(long, conflicts_with_all = ["run", "dapg"])]
     pub scripted: bool,
     /// The wrong-expert control's episodes: a uniform-random policy in the env (the task's

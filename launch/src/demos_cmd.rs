@@ -18,7 +18,9 @@ use crate::run_dir::load_policy;
 
 /// `dail demos --env E [--out FILE] [--run DIR | --dapg FILE]`.
 pub fn demos(a: DemosArgs) -> Result<()> {
-    dail_common::nn::size_rayon_pool(1);
+    // The acrobot planner rolls its candidates out on every core (its actions do not depend on
+    // the thread count); everything else here steps one env at a time.
+    dail_common::nn::size_rayon_pool(if a.scripted { 0 } else { 1 });
     let task = dail_common::config::task(&a.env)?;
     if task.expert_env != task.learner_env {
         bail!(
@@ -44,9 +46,15 @@ pub fn demos(a: DemosArgs) -> Result<()> {
         bail!("--dapg applies to door and hammer only");
     }
     if a.scripted {
+        let expert = if task.expert_env == dail_actor::env::dmc::acrobot::ID {
+            "predictive sampling on the env's own simulator with an LQR catch; dail-actor's \
+             acrobot_planner"
+        } else {
+            "the hand-made swing-up controller (energy pumping, then a PD catch; dail-actor's \
+             swingup_controller)"
+        };
         let source = format!(
-            "dail demos --env {} --scripted --episodes {} --seed {}: the hand-made swing-up \
-             controller (energy pumping, then a PD catch; dail-actor's swingup_controller)",
+            "dail demos --env {} --scripted --episodes {} --seed {}: {expert}",
             a.env, a.episodes, a.seed
         );
         let c = collect_scripted(task.expert_env, a.episodes, a.max_attempts, a.seed, &source)?;

@@ -1,5 +1,5 @@
-//! The dm_control swing-up tasks through the real binaries: the scripted pendulum expert's
-//! demonstrations, every algorithm and control on GWIL's pair `dmc-pendulum-cartpole`, and
+//! The dm_control swing-up tasks through the real binaries: the scripted pendulum and acrobot
+//! experts' demonstrations, every algorithm and control on GWIL's pair `dmc-pendulum-cartpole`, and
 //! `dail report` collecting them.
 
 use std::path::{Path, PathBuf};
@@ -202,4 +202,54 @@ fn random_demos_keep_every_episode_of_a_random_policy() {
         random < 0.2 * expert["expert_return_mean"].as_f64().unwrap(),
         "random {random} vs {expert}"
     );
+}
+
+/// `dail demos --env dmc-acrobot --scripted`: the planner's episode meets the success rule and
+/// holds the arm up — a return far above the TRPO expert's 93 (`demos/dmc-acrobot-trpo.json`)
+/// —, the metadata names the planner, and it is the committed file's first episode action for
+/// action (the planner is deterministic for any thread count, and episode 0 is seed 0's first
+/// attempt whatever the episode count).
+#[test]
+fn the_acrobot_planner_records_an_episode_that_holds_the_arm_up() {
+    let dir = scratch("dmc-acrobot-planner");
+    let out = dir.join("dmc-acrobot.npz");
+    let o = run_dail(
+        &[
+            "demos",
+            "--env",
+            "dmc-acrobot",
+            "--scripted",
+            "--episodes",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Duration::from_secs(600),
+    );
+    assert!(o.status.success(), "{}", show(&o));
+    let meta = read_json(&out.with_extension("json"));
+    assert_eq!(meta["env_id"], "dm_control/acrobot-swingup-v0", "{meta}");
+    assert!(
+        meta["source"].as_str().unwrap().contains("acrobot_planner"),
+        "{meta}"
+    );
+    let planner = meta["expert_return_mean"].as_f64().unwrap();
+    let trpo = read_json(&committed_demos("dmc-acrobot-trpo").with_extension("json"));
+    assert!(
+        planner > 3.0 * trpo["expert_return_mean"].as_f64().unwrap(),
+        "planner {planner} vs {trpo}"
+    );
+    let expect = dail_common::demos::DemoExpectation {
+        env_id: "dm_control/acrobot-swingup-v0",
+        obs_dim: 6,
+        act_dim: 1,
+        discrete_actions: None,
+    };
+    let new = dail_common::demos::Demos::load(&out, &expect).unwrap();
+    let committed =
+        dail_common::demos::Demos::load(&committed_demos("dmc-acrobot"), &expect).unwrap();
+    let (start, len) = committed.episode(0);
+    assert_eq!(new.episode(0), (0, len));
+    assert_eq!(new.actions, committed.actions[start..start + len]);
+    assert_eq!(new.episode_return(0), committed.episode_return(0));
 }
