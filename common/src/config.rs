@@ -681,6 +681,11 @@ pub const DMC_TRPO_STEPS: u64 = 2_000_000;
 /// The imitation algorithms' (and controls') default budget on the dm_control swing-ups: 125
 /// updates of 8000 steps (1000 episodes of 1000 steps).
 pub const DMC_IMITATION_STEPS: u64 = 1_000_000;
+/// The imitation algorithms' (and controls') default budget on `dmc-acrobot-cartpole`: TRPO's
+/// 2M steps. Fused GWIL from the planner acrobot expert was still learning at 1M on the
+/// held-out seeds (mean 493 at 1M, 602 at 2M; `docs/gwil.md`); the controls get the same
+/// budget so that they stand beside it.
+pub const DMC_ACROBOT_CARTPOLE_STEPS: u64 = 2_000_000;
 /// The imitation algorithms' (and controls') default budget on the Adroit tasks: 125 updates of
 /// 8000 steps, 5–8 minutes with 2 actors on a 2-core machine: five times the classic-control
 /// budget for 5–10 times the observation and action sizes, yet small enough for 5 seeds × the
@@ -752,7 +757,10 @@ impl Config {
         // angle). Pendulum → cart-pole also pairs the hinge velocities (the pendulum's obs 2,
         // the pole's obs 4; both about the same axis, in rad/s), each times 1/8 (the expert's
         // reach 8.8 rad/s) beside the cosines: without them the learner spun the pole round and
-        // round on two of five held-out seeds (`docs/gwil.md`). Only fused GW (`[gwil]
+        // round on two of five held-out seeds (`docs/gwil.md`). Acrobot → cart-pole pairs the
+        // upper link with the pole, and the shoulder's velocity (the upper link's, obs 4) with
+        // the pole's, each times 1/4 (the planner expert reaches 7–11 rad/s; 1/8 and 1/2, and
+        // both links, did worse on the held-out seeds, `docs/gwil.md`). Only fused GW (`[gwil]
         // fused_alpha` below 1) reads them.
         match name {
             "dmc-pendulum-cartpole" => {
@@ -766,8 +774,10 @@ impl Config {
                 c.gwil.fused_learner_coords = vec![2, 0, 3, 1];
             }
             "dmc-acrobot-cartpole" => {
-                c.gwil.fused_expert_coords = vec![2, 0, 3, 1];
-                c.gwil.fused_learner_coords = vec![1, 2, 1, 2];
+                c.gwil.fused_expert_coords = vec![2, 0, 4];
+                c.gwil.fused_learner_coords = vec![1, 2, 4];
+                c.gwil.fused_expert_scale = vec![1.0, 1.0, 0.25];
+                c.gwil.fused_learner_scale = vec![1.0, 1.0, 0.25];
             }
             _ => {}
         }
@@ -844,7 +854,8 @@ impl Config {
     }
 
     /// The defaults for `task` and `algo`: imitation algorithms and the controls train for a
-    /// fixed budget (200k env steps; 1M on the Adroit tasks and the dm_control swing-ups;
+    /// fixed budget (200k env steps; 1M on the Adroit tasks and the dm_control swing-ups, 2M
+    /// on `dmc-acrobot-cartpole` ([`DMC_ACROBOT_CARTPOLE_STEPS`]);
     /// `gama-pa` explores [`GAMA_PA_EXPLORATION_STEPS`], twice that on MuJoCo tasks) and never
     /// stop early on the environment's return (that would select them by the reward they must
     /// not see); `trpo` stops at the solved threshold (none on Adroit and dm_control: 2M steps).
@@ -858,6 +869,7 @@ impl Config {
                 ("gama-pa", false, false) => GAMA_PA_EXPLORATION_STEPS,
                 ("gama-pa", _, _) => 2 * GAMA_PA_EXPLORATION_STEPS,
                 (_, true, _) => ADROIT_IMITATION_STEPS,
+                (_, _, true) if task == "dmc-acrobot-cartpole" => DMC_ACROBOT_CARTPOLE_STEPS,
                 (_, _, true) => DMC_IMITATION_STEPS,
                 (_, false, false) => 200_000,
             };
@@ -1171,6 +1183,22 @@ mod tests {
         for t in TASKS {
             Config::for_task(t.name).unwrap().validate().unwrap();
         }
+    }
+
+    #[test]
+    fn acrobot_to_cart_pole_gives_imitation_and_its_controls_trpo_s_budget() {
+        for algo in ["gwil", "const-reward", "dail-gan-tp", "trpo"] {
+            let c = Config::for_task_algo("dmc-acrobot-cartpole", algo).unwrap();
+            assert_eq!(c.run.total_env_steps, DMC_ACROBOT_CARTPOLE_STEPS, "{algo}");
+            let c = Config::for_task_algo("dmc-pendulum-cartpole", algo).unwrap();
+            let want = if algo == "trpo" {
+                DMC_TRPO_STEPS
+            } else {
+                DMC_IMITATION_STEPS
+            };
+            assert_eq!(c.run.total_env_steps, want, "{algo}");
+        }
+        assert_eq!(DMC_ACROBOT_CARTPOLE_STEPS, DMC_TRPO_STEPS);
     }
 
     #[test]
