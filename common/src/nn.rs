@@ -24,6 +24,10 @@
 //! * [`Mlp::jvp`] (forward mode): for each layer `z = h Wᵀ + b`,
 //!   `dz = h dWᵀ + dh Wᵀ + db`, `h' = act(z)`, `dh' = act'(z) ⊙ dz`.
 //!
+//! * [`Mlp::linearize`] keeps one forward pass so that many products at the same inputs
+//!   and weights ([`Linearization::jvp`], [`Linearization::param_grad`]) skip it, with the
+//!   same arithmetic as the one-shot calls (TRPO's Fisher-vector products).
+//!
 //! Both take the activation's derivative from its output (tanh: `1 − h²`; relu:
 //! `[h > 0]`, 0 at the kink), so they are exact adjoints of each other to f32
 //! precision, and together give exact Fisher-vector products `Jᵀ M J t` for TRPO
@@ -440,33 +444,35 @@ impl Mlp {
     /// Forward mode: returns (out, J·t) where J = d out / d θ and `tangent` is a
     /// flat parameter-space vector (num_params). Both are `batch × out_dim`.
     ///
+    /// One [`Mlp::linearize`] then [`Linearization::jvp`]; to take several products at the
+    /// same inputs and weights, keep the [`Linearization`] instead.
+    ///
     /// # Panics
     /// If `x` does not match `batch` or `tangent.len() != num_params`.
     pub fn jvp(&self, x: &[f32], batch: usize, tangent: &[f32]) -> (Vec<f32>, Vec<f32>) {
-        expect_ok(self.check_input(x, batch), "jvp");
-        expect_ok(self.check_params(tangent), "jvp");
-        // The tangent's weights as `dWᵀ` (`[in, out]`, contiguous) and biases, once per call.
-        let mut dw = Vec::with_capacity(self.layers.len());
-        let mut off = 0;
-        for l in &self.layers {
-            let (i, o) = *l.wt.shape();
-            let mut t = vec![0.0; i * o];
-            transpose_into(&tangent[off..off + o * i], o, i, &mut t);
-            off += o * i;
-            let dwt = self.dev.tensor_from_vec(t, (i, o));
-            dw.push((dwt, &tangent[off..off + o]));
-            off += o;
-        }
+        let lin = self.linearize(x, batch);
+        let jt = lin.jvp(tangent);
+        (lin.output(), jt)
+    }
+
+    /// One forward pass over `x` (`batch × in_dim`) whose activations are kept, so that
+    /// products with the Jacobian at these inputs and weights ([`Linearization::jvp`],
+    /// [`Linearization::param_grad`]) skip it. The linearisation borrows the network, so the
+    /// weights cannot change while it lives.
+    ///
+    /// # Panics
+    /// If `x` does not match `batch` (see [`Mlp::check_input`]).
+    pub fn linearize(&self, x: &[f32], batch: usize) -> Linearization<'_> {
+        expect_ok(self.check_input(x, batch), "linearize");
         let ind = self.in_dim();
-        let parts = over_chunks(batch, |r0, m| {
-            self.jvp_chunk(&x[r0 * ind..(r0 + m) * ind], m, &dw)
+        let chunks = over_chunks(batch, |r0, m| {
+            (m, self.activations(&x[r0 * ind..(r0 + m) * ind], m))
         });
-        let (mut out, mut jt) = (Vec::new(), Vec::new());
-        for (o, j) in parts {
-            out.extend_from_slice(&o);
-            jt.extend_from_slice(&j);
+        Linearization {
+            net: self,
+            batch,
+            chunks,
         }
-        (out, jt)
     }
 
     /// `a` (`m × k`, row-major) times the `k × n` matrix `t`.
@@ -501,10 +507,32 @@ impl Mlp {
     ) -> Vjp {
         let mut hs = self.activations(x, m);
         let out = hs.pop().expect("an Mlp has at least one layer");
+        let g = grad_out(&out);
+        // The input is not needed again: its buffer goes to the first layer's product.
+        let x = std::mem::take(&mut hs[0]);
+        let (grad_params, grad_input) = self.backward_chunk(&hs, Some(x), m, g, full);
+        Vjp {
+            out,
+            grad_params,
+            grad_input,
+        }
+    }
+
+    /// The backward pass of one chunk from its activations `hs = [x, h1, …]` (the output may
+    /// follow; it is not read) and `g` = dL/d(out): `(dL/dθ, dL/dx)`, `dL/dx` only if `full`.
+    /// `x`, if given, is the chunk's input, moved into the first layer's product instead of a
+    /// copy of `hs[0]`.
+    fn backward_chunk(
+        &self,
+        hs: &[Vec<f32>],
+        mut x: Option<Vec<f32>>,
+        m: usize,
+        mut g: Vec<f32>,
+        full: bool,
+    ) -> (Vec<f32>, Vec<f32>) {
         let mut grad_params = vec![0.0; self.num_params()];
         let mut end = grad_params.len();
         // `g` is dL/dz of layer k (`m × out_k`).
-        let mut g = grad_out(&out);
         let mut grad_input = Vec::new();
         for (k, l) in self.layers.iter().enumerate().rev() {
             let (o, i) = *l.w.shape();
@@ -517,7 +545,7 @@ impl Mlp {
             let gt = self.dev.tensor_from_vec(std::mem::take(&mut g), (m, o));
             // h_k is needed again below for the activation's derivative, except the input's.
             let hk = if k == 0 {
-                std::mem::take(&mut hs[0])
+                x.take().unwrap_or_else(|| hs[0].clone())
             } else {
                 hs[k].clone()
             };
@@ -536,39 +564,134 @@ impl Mlp {
             act_grad(&mut dh, &hs[k], self.hidden);
             g = dh;
         }
-        Vjp {
-            out,
-            grad_params,
-            grad_input,
-        }
+        (grad_params, grad_input)
     }
 
-    /// Forward mode on one chunk; `dw` holds each layer's `(dWᵀ, db)` (see [`Mlp::jvp`]).
-    fn jvp_chunk(&self, x: &[f32], m: usize, dw: &[(Mat, &[f32])]) -> (Vec<f32>, Vec<f32>) {
+    /// Forward mode on one chunk from its activations `hs = [x, h1, …, out]`; `dw` holds each
+    /// layer's `(dWᵀ, db)` (see [`Mlp::jvp`]). Returns J·t for the chunk.
+    fn tangent_chunk(&self, hs: &[Vec<f32>], m: usize, dw: &[(Mat, &[f32])]) -> Vec<f32> {
         let last = self.layers.len() - 1;
-        let mut h = x.to_vec();
         // Tangent of the current activations; `None` is the zero tangent of x.
         let mut dh: Option<Vec<f32>> = None;
         for (k, (l, (dwt, db))) in self.layers.iter().zip(dw).enumerate() {
             let i = l.wt.shape().0;
-            // z = h Wᵀ + b;  dz = h dWᵀ + dh Wᵀ + db
-            let ht = self.dev.tensor_from_vec(h, (m, i));
-            let mut z = to_vec(&ht.clone().matmul(l.wt.clone()));
+            // z = h Wᵀ + b (kept in hs);  dz = h dWᵀ + dh Wᵀ + db
+            let ht = self.dev.tensor_from_vec(hs[k].clone(), (m, i));
             let mut dz = to_vec(&ht.matmul(dwt.clone()));
             if let Some(dh) = &dh {
                 let a = self.matmul(dh, m, &l.wt);
                 dz.iter_mut().zip(&a).for_each(|(d, a)| *d += a);
             }
             bias_act(&mut dz, db, None);
-            let act = (k < last).then_some(self.hidden);
-            bias_act(&mut z, &l.b, act);
-            if let Some(act) = act {
-                act_grad(&mut dz, &z, act);
+            if k < last {
+                act_grad(&mut dz, &hs[k + 1], self.hidden);
             }
-            h = z;
             dh = Some(dz);
         }
-        (h, dh.expect("an Mlp has at least one layer"))
+        dh.expect("an Mlp has at least one layer")
+    }
+
+    /// The tangent's weights as `dWᵀ` (`[in, out]`, contiguous) and its biases, layer by layer.
+    fn tangent_layers<'t>(&self, tangent: &'t [f32]) -> Vec<(Mat, &'t [f32])> {
+        let mut dw = Vec::with_capacity(self.layers.len());
+        let mut off = 0;
+        for l in &self.layers {
+            let (i, o) = *l.wt.shape();
+            let mut t = vec![0.0; i * o];
+            transpose_into(&tangent[off..off + o * i], o, i, &mut t);
+            off += o * i;
+            let dwt = self.dev.tensor_from_vec(t, (i, o));
+            dw.push((dwt, &tangent[off..off + o]));
+            off += o;
+        }
+        dw
+    }
+}
+
+/// One forward pass of an [`Mlp`] at fixed inputs, kept for products with its Jacobian
+/// `J = d out / d θ` there (from [`Mlp::linearize`]). TRPO's conjugate gradient takes ~16
+/// Fisher-vector products `Jᵀ M J v` at one batch and one set of weights; with the forward
+/// pass kept, each product is the tangent and backward passes only, a third fewer
+/// multiply-adds. Every product is the same arithmetic as [`Mlp::jvp`] and
+/// [`Mlp::param_grad`] on the same rows, to the bit.
+pub struct Linearization<'a> {
+    net: &'a Mlp,
+    batch: usize,
+    /// Per chunk of [`CHUNK_ROWS`] rows, in row order: its rows and `[x, h1, …, out]`.
+    chunks: Vec<(usize, Vec<Vec<f32>>)>,
+}
+
+impl Linearization<'_> {
+    /// Rows linearised at.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// The network's output at the inputs, `batch × out_dim`.
+    pub fn output(&self) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.batch * self.net.out_dim());
+        for (_, hs) in &self.chunks {
+            out.extend_from_slice(hs.last().expect("an Mlp has at least one layer"));
+        }
+        out
+    }
+
+    /// `J · tangent` (`batch × out_dim`) for a flat parameter-space `tangent`.
+    ///
+    /// # Panics
+    /// If `tangent.len() != num_params`.
+    pub fn jvp(&self, tangent: &[f32]) -> Vec<f32> {
+        expect_ok(self.net.check_params(tangent), "Linearization::jvp");
+        let dw = self.net.tangent_layers(tangent);
+        let parts = self.over_kept(|_, m, hs| self.net.tangent_chunk(hs, m, &dw));
+        let mut jt = Vec::with_capacity(self.batch * self.net.out_dim());
+        parts.into_iter().for_each(|p| jt.extend_from_slice(&p));
+        jt
+    }
+
+    /// `Jᵀ · grad_out` = dL/dθ for dL/d(out) = `grad_out` (`batch × out_dim`): what
+    /// [`Mlp::param_grad`] gives on the same rows.
+    ///
+    /// # Panics
+    /// If `grad_out` does not match the batch.
+    pub fn param_grad(&self, grad_out: &[f32]) -> Vec<f32> {
+        expect_ok(
+            self.net.check_output(grad_out, self.batch),
+            "Linearization::param_grad",
+        );
+        let outd = self.net.out_dim();
+        let parts = self.over_kept(|r0, m, hs| {
+            let g = grad_out[r0 * outd..(r0 + m) * outd].to_vec();
+            self.net.backward_chunk(hs, None, m, g, false).0
+        });
+        sum_in_order(self.net.num_params(), parts)
+    }
+
+    /// `f(first_row, rows, activations)` for each kept chunk, in row order, on rayon's pool
+    /// as [`over_chunks`] runs them.
+    fn over_kept<R: Send>(&self, f: impl Fn(usize, usize, &[Vec<f32>]) -> R + Sync) -> Vec<R> {
+        let starts: Vec<usize> = self
+            .chunks
+            .iter()
+            .scan(0, |r0, (m, _)| {
+                let s = *r0;
+                *r0 += m;
+                Some(s)
+            })
+            .collect();
+        if self.chunks.len() > 1 && rayon::current_num_threads() > 1 {
+            self.chunks
+                .par_iter()
+                .zip(starts)
+                .map(|((m, hs), r0)| f(r0, *m, hs))
+                .collect()
+        } else {
+            self.chunks
+                .iter()
+                .zip(starts)
+                .map(|((m, hs), r0)| f(r0, *m, hs))
+                .collect()
+        }
     }
 }
 
@@ -1366,6 +1489,78 @@ mod tests {
             pool.install(|| (net.forward(&x, b), net.vjp(&x, b, &u), net.jvp(&x, b, &t)))
         };
         assert_eq!(run(1), run(3));
+    }
+
+    /// Forward mode as it was written before [`Linearization`]: the forward product and the
+    /// tangent products interleaved layer by layer, in one pass per chunk.
+    fn interleaved_jvp(net: &Mlp, x: &[f32], batch: usize, tangent: &[f32]) -> Vec<f32> {
+        let dw = net.tangent_layers(tangent);
+        let ind = net.in_dim();
+        let last = net.layers.len() - 1;
+        let parts = over_chunks(batch, |r0, m| {
+            let mut h = x[r0 * ind..(r0 + m) * ind].to_vec();
+            let mut dh: Option<Vec<f32>> = None;
+            for (k, (l, (dwt, db))) in net.layers.iter().zip(&dw).enumerate() {
+                let i = l.wt.shape().0;
+                let ht = net.dev.tensor_from_vec(h, (m, i));
+                let mut z = to_vec(&ht.clone().matmul(l.wt.clone()));
+                let mut dz = to_vec(&ht.matmul(dwt.clone()));
+                if let Some(dh) = &dh {
+                    let a = net.matmul(dh, m, &l.wt);
+                    dz.iter_mut().zip(&a).for_each(|(d, a)| *d += a);
+                }
+                bias_act(&mut dz, db, None);
+                let act = (k < last).then_some(net.hidden);
+                bias_act(&mut z, &l.b, act);
+                if let Some(act) = act {
+                    act_grad(&mut dz, &z, act);
+                }
+                h = z;
+                dh = Some(dz);
+            }
+            dh.unwrap()
+        });
+        parts.concat()
+    }
+
+    /// A kept forward pass changes how much is computed, not what: several products from
+    /// one [`Linearization`] equal the interleaved forward mode and [`Mlp::param_grad`] (which
+    /// runs its own forward pass) to the bit, on 1 and 2 threads, for one row, a partial
+    /// chunk and many chunks.
+    #[test]
+    fn a_kept_forward_pass_gives_the_same_products_to_the_bit() {
+        let mut rng = StdRng::seed_from_u64(12);
+        for act in [Activation::Tanh, Activation::Relu] {
+            let case = Case {
+                sizes: vec![39, 64, 64, 28],
+                act,
+                batch: 0,
+            };
+            let net = random_net(&case, &mut rng);
+            for b in [1, 37, 3 * CHUNK_ROWS + 5] {
+                let x = randn(b * 39, 1.0, &mut rng);
+                let ts: Vec<Vec<f32>> = (0..3)
+                    .map(|_| randn(net.num_params(), 1.0, &mut rng))
+                    .collect();
+                let us: Vec<Vec<f32>> = (0..3).map(|_| randn(b * 28, 1.0, &mut rng)).collect();
+                for threads in [1, 2] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    pool.install(|| {
+                        let lin = net.linearize(&x, b);
+                        assert_eq!(lin.batch(), b);
+                        assert_eq!(lin.output(), net.forward(&x, b));
+                        for (t, u) in ts.iter().zip(&us) {
+                            assert_eq!(lin.jvp(t), interleaved_jvp(&net, &x, b, t));
+                            assert_eq!(lin.param_grad(u), net.param_grad(&x, b, u));
+                        }
+                        assert_eq!(net.jvp(&x, b, &ts[0]).1, lin.jvp(&ts[0]));
+                    });
+                }
+            }
+        }
     }
 
     #[test]

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::Config;
 use crate::env_spec::{ActionSpace, EnvSpec};
 use crate::logits::{argmax, log_sum_exp};
-use crate::nn::{Activation, Mlp, NnError};
+use crate::nn::{Activation, Linearization, Mlp, NnError};
 
 /// Kind of action distribution.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -332,42 +332,76 @@ impl Policy {
         kl / batch as f64
     }
 
-    /// Exact Fisher-vector product F·v (without damping) over the batch.
+    /// Exact Fisher-vector product F·v (without damping) over the batch: one
+    /// [`Policy::fisher`] and one [`Fisher::product`].
     pub fn fisher_vector_product(&self, obs: &[f32], batch: usize, v: &[f32]) -> Vec<f32> {
-        let n_net = self.net.num_params();
-        let (out, jv) = self.net.jvp(obs, batch, &v[..n_net]);
-        let od = self.head.out_dim();
+        self.fisher(obs, batch).product(v)
+    }
+
+    /// The Fisher matrix of the batch, as products `F·v` that share one forward pass (TRPO's
+    /// conjugate gradient takes ~16 of them at one batch and one policy).
+    pub fn fisher<'a>(&'a self, obs: &[f32], batch: usize) -> Fisher<'a> {
+        let lin = self.net.linearize(obs, batch);
+        let out = lin.output();
+        Fisher {
+            policy: self,
+            lin,
+            out,
+        }
+    }
+}
+
+/// The Fisher information matrix `F = Jᵀ M J` of a [`Policy`] over a batch (from
+/// [`Policy::fisher`]): `J` the network's Jacobian at the batch, `M` the Fisher of the action
+/// distribution in its parameters, averaged over the rows; for a Gaussian head the log-std
+/// block is `2 I`. Borrows the policy, so its weights cannot change while it lives.
+pub struct Fisher<'a> {
+    policy: &'a Policy,
+    lin: Linearization<'a>,
+    /// The network's output at the batch.
+    out: Vec<f32>,
+}
+
+impl Fisher<'_> {
+    /// `F · v` for a flat parameter-space `v` (network parameters, then the log-std).
+    pub fn product(&self, v: &[f32]) -> Vec<f32> {
+        let p = self.policy;
+        let batch = self.lin.batch();
+        let n_net = p.net.num_params();
+        let jv = self.lin.jvp(&v[..n_net]);
+        let out = &self.out;
+        let od = p.head.out_dim();
         let inv_n = 1.0 / batch as f32;
         let mut u = vec![0.0f32; batch * od];
         let mut tail = vec![];
-        match self.head {
+        match p.head {
             ActionHead::Categorical { n } => {
                 for b in 0..batch {
                     let z = &out[b * n..(b + 1) * n];
                     let lse = log_sum_exp(z);
                     let dz = &jv[b * n..(b + 1) * n];
-                    let mut p = [0.0f32; 64];
+                    let mut pr = [0.0f32; 64];
                     let mut pdz = 0.0;
                     for i in 0..n {
-                        p[i] = (z[i] - lse).exp();
-                        pdz += p[i] * dz[i];
+                        pr[i] = (z[i] - lse).exp();
+                        pdz += pr[i] * dz[i];
                     }
                     for i in 0..n {
-                        u[b * n + i] = inv_n * p[i] * (dz[i] - pdz);
+                        u[b * n + i] = inv_n * pr[i] * (dz[i] - pdz);
                     }
                 }
             }
             ActionHead::Gaussian { dim } => {
                 for b in 0..batch {
                     for j in 0..dim {
-                        let s2 = (2.0 * self.log_std[j]).exp();
+                        let s2 = (2.0 * p.log_std[j]).exp();
                         u[b * dim + j] = inv_n * jv[b * dim + j] / s2;
                     }
                 }
                 tail = v[n_net..].iter().map(|x| 2.0 * x).collect();
             }
         }
-        let mut fv = self.net.param_grad(obs, batch, &u);
+        let mut fv = self.lin.param_grad(&u);
         fv.extend_from_slice(&tail);
         fv
     }
@@ -506,6 +540,23 @@ mod tests {
                 .map(|(a, b)| f64::from(*a) * f64::from(*b))
                 .sum();
             assert!((ufv - vfu).abs() < 1e-4 * (1.0 + ufv.abs()), "{ufv} {vfu}");
+        }
+    }
+
+    /// One [`Fisher`] serves every product of a conjugate gradient: each equals the product
+    /// of a fresh one (its own forward pass) to the bit, across several chunks of rows.
+    #[test]
+    fn a_kept_fisher_gives_each_product_as_a_fresh_one() {
+        for p in policies() {
+            let rows = 2 * crate::nn::CHUNK_ROWS + 9;
+            let (obs, _) = batch(&p, rows);
+            let f = p.fisher(&obs, rows);
+            for k in 0..3 {
+                let v: Vec<f32> = (0..p.params().len())
+                    .map(|i| ((i * (k + 2)) as f32 * 0.37).cos())
+                    .collect();
+                assert_eq!(f.product(&v), p.fisher_vector_product(&obs, rows, &v));
+            }
         }
     }
 

@@ -7,7 +7,7 @@
 //! 3. Advantage normalisation (optional).
 //! 4. Policy gradient g of the surrogate L(θ) = E[π_θ(a|s)/π_old(a|s) · A].
 //! 5. Conjugate gradient on (F + δI)x = g with exact Fisher-vector products
-//!    ([`Policy::fisher_vector_product`]), on all rows or a subsample.
+//!    ([`Policy::fisher`]: one forward pass for all of them), on all rows or a subsample.
 //! 6. Full step β·x with β = sqrt(2·max_kl / xᵀFx); backtracking line search that accepts the
 //!    first step with KL(old‖new) ≤ max_kl and L(new) > L(old); otherwise θ stays.
 //! 7. Value regression with Adam on the GAE returns.
@@ -27,7 +27,7 @@
 use dail_common::config::{Config, TrpoConfig};
 use dail_common::nn::{dot, Adam, Mlp};
 use dail_common::normalizer::ObsNormalizer;
-use dail_common::policy::Policy;
+use dail_common::policy::{Fisher, Policy};
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -386,17 +386,15 @@ fn policy_step(
     } else {
         obs.to_vec()
     };
+    //    Every product is at θ_old and these rows, so they share one forward pass.
     let damping = cfg.cg_damping as f32;
-    let pol = &*policy;
-    let (x, resid) = conjugate_gradient(
-        |v| damped_fvp(pol, &fvp_obs, m, v, damping),
-        &g,
-        cfg.cg_iters,
-    );
+    let fisher = policy.fisher(&fvp_obs, m);
+    let (x, resid) = conjugate_gradient(|v| damped_fvp(&fisher, v, damping), &g, cfg.cg_iters);
     stats.cg_residual = resid;
 
     // 6. Scale to the trust region and line-search.
-    let fx = damped_fvp(policy, &fvp_obs, m, &x, damping);
+    let fx = damped_fvp(&fisher, &x, damping);
+    drop(fisher);
     let shs = 0.5 * f64::from(dot(&x, &fx));
     let theta_old = policy.params();
     if shs.is_finite() && shs > 0.0 {
@@ -465,9 +463,9 @@ fn fit_value(
     }
 }
 
-/// (F + δI)·v on `m` observations.
-fn damped_fvp(policy: &Policy, obs: &[f32], m: usize, v: &[f32], damping: f32) -> Vec<f32> {
-    let mut f = policy.fisher_vector_product(obs, m, v);
+/// (F + δI)·v.
+fn damped_fvp(fisher: &Fisher, v: &[f32], damping: f32) -> Vec<f32> {
+    let mut f = fisher.product(v);
     f.iter_mut().zip(v).for_each(|(f, v)| *f += damping * v);
     f
 }
