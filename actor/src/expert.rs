@@ -230,6 +230,22 @@ pub fn collect(
     })
 }
 
+/// The hand-made expert [`collect_scripted`] rolls out in `env_id`, in words (a demo file's
+/// source names it); `None` where there is none.
+pub fn scripted_expert(env_id: &str) -> Option<&'static str> {
+    match env_id {
+        crate::env::dmc::pendulum::ID => Some(
+            "the hand-made swing-up controller (energy pumping, then a PD catch; dail-actor's \
+             swingup_controller)",
+        ),
+        crate::env::dmc::acrobot::ID => Some(
+            "predictive sampling on the env's own simulator with an LQR catch; dail-actor's \
+             acrobot_planner",
+        ),
+        _ => None,
+    }
+}
+
 /// Rolls out a hand-made expert until `episodes` successes (at most `max_attempts`): the
 /// swing-up controller ([`crate::swingup_controller`]) in dm_control's pendulum swing-up, the
 /// planner ([`crate::acrobot_planner`], its noise from a stream of `seed`) in the acrobot's.

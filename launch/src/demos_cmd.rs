@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use dail_actor::error::ActorError;
 use dail_actor::expert::{
-    collect, collect_dapg, collect_random, collect_scripted, door_human, Collected,
+    collect, collect_dapg, collect_random, collect_scripted, door_human, scripted_expert, Collected,
 };
 use dail_common::config::{default_demo_path, is_adroit, random_demo_path, Config, DOOR_ENV};
 use dail_common::dapg::{
@@ -46,13 +47,8 @@ pub fn demos(a: DemosArgs) -> Result<()> {
         bail!("--dapg applies to door and hammer only");
     }
     if a.scripted {
-        let expert = if task.expert_env == dail_actor::env::dmc::acrobot::ID {
-            "predictive sampling on the env's own simulator with an LQR catch; dail-actor's \
-             acrobot_planner"
-        } else {
-            "the hand-made swing-up controller (energy pumping, then a PD catch; dail-actor's \
-             swingup_controller)"
-        };
+        let expert = scripted_expert(task.expert_env)
+            .ok_or_else(|| ActorError::NoScriptedExpert(task.expert_env.to_string()))?;
         let source = format!(
             "dail demos --env {} --scripted --episodes {} --seed {}: {expert}",
             a.env, a.episodes, a.seed
