@@ -9,7 +9,8 @@
 //! (start-up, the first batches and the final evaluation left out), with the value fit beside
 //! the policy step (`overlap_value_fit = false`, the schedule before issue 18) and overlapped
 //! with collection (`true`), alternated `REPS` times in one call so both see the same load.
-//! Each line also gives the medians of the update's parts as the learner logs them.
+//! Each line also gives the medians of the update's parts as the learner logs them, and the
+//! CPU seconds of all the run's processes.
 
 use std::path::Path;
 
@@ -83,7 +84,9 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
             rows as u64 * UPDATES
         ),
     )?;
+    let cpu_before = children_cpu_s();
     let out_dir = train(&cfg, dir)?;
+    let cpu_s = children_cpu_s() - cpu_before;
     let recs = records(&out_dir)?;
     let median = |k: &str| {
         let mut v: Vec<f64> = recs[2..].iter().filter_map(|r| r[k].as_f64()).collect();
@@ -95,6 +98,7 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
         "update_s": median("perf/update_s"),
         "value_fit_s": median("perf/value_fit_s"),
         "value_fit_wait_s": median("perf/value_fit_wait_s"),
+        "cpu_s": cpu_s,
     }))
 }
 
@@ -116,6 +120,19 @@ pub(crate) fn train(cfg: &Path, dir: &Path) -> Result<std::path::PathBuf> {
         );
     }
     Ok(run)
+}
+
+/// CPU seconds (user + system) of every child process this process has waited for, and of
+/// the children they waited for: a `dail train` run's supervisor waits for its learner and
+/// actors, so the difference across [`train`] is the CPU time of the whole run.
+pub(crate) fn children_cpu_s() -> f64 {
+    // SAFETY: getrusage writes one `rusage` into the zeroed struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    secs(u.ru_utime) + secs(u.ru_stime)
 }
 
 /// A run's update records (`metrics.jsonl`); at least four, or an error.

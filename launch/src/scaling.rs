@@ -21,6 +21,11 @@
 //! (`--algo const-reward`, the task defaults, 96,000 steps) with 1 and 2 actors, alternated
 //! twice, in both schedules; their steady rate (between the third and the last update) beside
 //! the prediction for this machine's cores. `--plot FILE` draws the curve for 1–64 actors.
+//!
+//! **The CPU bound.** A two-actor run on two cores keeps both busy, so it cannot beat
+//! `cores × env steps / CPU seconds` of its processes (all its work: stepping, the policy,
+//! transport, the learner's updates). That rate over the one-actor run's is the most two
+//! actors could give over one here (`two_over_one_cpu_bound`), whatever the schedule.
 
 use std::path::Path;
 
@@ -105,12 +110,18 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
     };
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let mut measured: Vec<(usize, bool, f64, f64)> = vec![];
+    // Per two-actor run: the whole-run rate all cores would give if they did nothing but
+    // this run's work (cores × env steps / CPU seconds of its processes).
+    let mut cpu_bound: Vec<(bool, f64)> = vec![];
     for rep in 0..2 {
         for overlap in [false, true] {
             for n in [1usize, 2] {
                 let dir = scratch.path().join(format!("door-{n}-{overlap}-{rep}"));
-                let (steady, whole) = door_run(n, overlap, &dir)?;
-                measured.push((n, overlap, steady, whole));
+                let r = door_run(n, overlap, &dir)?;
+                measured.push((n, overlap, r.steady, r.whole));
+                if n == 2 {
+                    cpu_bound.push((overlap, cores as f64 * r.env_steps / r.cpu_s));
+                }
             }
         }
     }
@@ -133,6 +144,14 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
                 .map(|(b, a)| b / a)
                 .collect()
         };
+        // The most two actors could give over one on these cores: the two-actor run's
+        // CPU-bound rate over the one-actor run's whole-run rate.
+        let bound: Vec<f64> = cpu_bound
+            .iter()
+            .filter(|c| c.0 == overlap)
+            .zip(pick(1, overlap, true))
+            .map(|(c, one)| c.1 / one)
+            .collect();
         println!(
             "{}",
             json!({
@@ -145,6 +164,7 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
                 "measured_steady": {"1": pick(1, overlap, false), "2": pick(2, overlap, false)},
                 "measured_whole_run": {"1": pick(1, overlap, true), "2": pick(2, overlap, true)},
                 "two_over_one_steady": ratio(false), "two_over_one_whole_run": ratio(true),
+                "two_over_one_cpu_bound": bound,
                 "predicted_core_per_actor": curve,
             })
         );
@@ -155,9 +175,20 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
     Ok(())
 }
 
-/// One real Door run: (steady rate between the third and the last update, whole-run rate:
-/// env steps over the learner's wall seconds as `summary.json` gives them).
-fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<(f64, f64)> {
+/// What one checking run measured.
+struct DoorRun {
+    /// Env steps per second between the third and the last update.
+    steady: f64,
+    /// Env steps over the learner's wall seconds, as `summary.json` gives them.
+    whole: f64,
+    /// Env steps of the run.
+    env_steps: f64,
+    /// CPU seconds (user + system) of all the run's processes.
+    cpu_s: f64,
+}
+
+/// One real Door run with `actors` actor processes.
+fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<DoorRun> {
     std::fs::create_dir_all(dir)?;
     let cfg = dir.join("door.toml");
     std::fs::write(
@@ -168,12 +199,19 @@ fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<(f64, f64)> {
              checkpoint_every_updates = 0\n[trpo]\noverlap_value_fit = {overlap}\n"
         ),
     )?;
+    let cpu_before = crate::bench_ceiling::children_cpu_s();
     let run = crate::bench_ceiling::train(&cfg, dir)?;
+    let cpu_s = crate::bench_ceiling::children_cpu_s() - cpu_before;
     let steady = crate::bench_ceiling::steady_rate(&run)?;
     let s: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json"))?)?;
-    let whole = s["env_steps"].as_f64().unwrap_or(f64::NAN)
-        / s["wall_seconds"].as_f64().unwrap_or(f64::NAN);
-    Ok((steady, whole))
+    let env_steps = s["env_steps"].as_f64().unwrap_or(f64::NAN);
+    let whole = env_steps / s["wall_seconds"].as_f64().unwrap_or(f64::NAN);
+    Ok(DoorRun {
+        steady,
+        whole,
+        env_steps,
+        cpu_s,
+    })
 }
 
 /// The predicted curves for 1–64 actors (a core each) in both schedules, and the measured

@@ -58,7 +58,8 @@ fn transport_benchmarks_report_ingest_and_round_trips() {
 
 /// The learner's ceiling on CartPole's shapes: real runs on synthetic actors in both value-fit
 /// schedules, alternated twice, each with a positive rate and the parts the learner logged
-/// (the overlapped one times its fits; the serial one has none to time).
+/// (the overlapped one times its fits; the serial one has none to time) and its processes'
+/// CPU time.
 #[test]
 fn the_learner_ceiling_is_measured_in_both_schedules() {
     let out = run_dail(
@@ -86,6 +87,9 @@ fn the_learner_ceiling_is_measured_in_both_schedules() {
             assert!(r["steps_per_s"].as_f64().unwrap() > 0.0, "{r}");
             assert!(r["update_s"].as_f64().unwrap() > 0.0, "{r}");
             assert_eq!(r["value_fit_s"].as_f64().is_some(), overlap, "{r}");
+            // The CPU time of the run's learner and actors, not only of its supervisor: 14
+            // updates of 1,024 rows (≈ 0.02 s each) and three processes' start-up.
+            assert!(r["cpu_s"].as_f64().unwrap() > 0.2, "{r}");
         }
     }
     let ratio = lines[2]["overlapped_over_serial"].as_array().unwrap();
