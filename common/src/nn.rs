@@ -466,7 +466,7 @@ impl Mlp {
         expect_ok(self.check_input(x, batch), "linearize");
         let ind = self.in_dim();
         let chunks = over_chunks(batch, |r0, m| {
-            (m, self.activations(&x[r0 * ind..(r0 + m) * ind], m))
+            (r0, m, self.activations(&x[r0 * ind..(r0 + m) * ind], m))
         });
         Linearization {
             net: self,
@@ -617,8 +617,9 @@ impl Mlp {
 pub struct Linearization<'a> {
     net: &'a Mlp,
     batch: usize,
-    /// Per chunk of [`CHUNK_ROWS`] rows, in row order: its rows and `[x, h1, …, out]`.
-    chunks: Vec<(usize, Vec<Vec<f32>>)>,
+    /// Per chunk of [`CHUNK_ROWS`] rows, in row order: its first row, its rows and
+    /// `[x, h1, …, out]`.
+    chunks: Vec<(usize, usize, Vec<Vec<f32>>)>,
 }
 
 impl Linearization<'_> {
@@ -630,7 +631,7 @@ impl Linearization<'_> {
     /// The network's output at the inputs, `batch × out_dim`.
     pub fn output(&self) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.batch * self.net.out_dim());
-        for (_, hs) in &self.chunks {
+        for (_, _, hs) in &self.chunks {
             out.extend_from_slice(hs.last().expect("an Mlp has at least one layer"));
         }
         out
@@ -670,28 +671,7 @@ impl Linearization<'_> {
     /// `f(first_row, rows, activations)` for each kept chunk, in row order, on rayon's pool
     /// as [`over_chunks`] runs them.
     fn over_kept<R: Send>(&self, f: impl Fn(usize, usize, &[Vec<f32>]) -> R + Sync) -> Vec<R> {
-        let starts: Vec<usize> = self
-            .chunks
-            .iter()
-            .scan(0, |r0, (m, _)| {
-                let s = *r0;
-                *r0 += m;
-                Some(s)
-            })
-            .collect();
-        if self.chunks.len() > 1 && rayon::current_num_threads() > 1 {
-            self.chunks
-                .par_iter()
-                .zip(starts)
-                .map(|((m, hs), r0)| f(r0, *m, hs))
-                .collect()
-        } else {
-            self.chunks
-                .iter()
-                .zip(starts)
-                .map(|((m, hs), r0)| f(r0, *m, hs))
-                .collect()
-        }
+        in_row_order(&self.chunks, |(r0, m, hs)| f(*r0, *m, hs))
     }
 }
 
@@ -719,10 +699,16 @@ fn over_chunks<R: Send>(batch: usize, f: impl Fn(usize, usize) -> R + Sync) -> V
         .step_by(CHUNK_ROWS)
         .map(|r0| (r0, CHUNK_ROWS.min(batch - r0)))
         .collect();
-    if chunks.len() > 1 && rayon::current_num_threads() > 1 {
-        chunks.into_par_iter().map(|(r0, m)| f(r0, m)).collect()
+    in_row_order(&chunks, |&(r0, m)| f(r0, m))
+}
+
+/// `f` of every item, in order: on rayon's pool when there are several items and it has more
+/// than one thread, else on this thread.
+fn in_row_order<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    if items.len() > 1 && rayon::current_num_threads() > 1 {
+        items.par_iter().map(&f).collect()
     } else {
-        chunks.into_iter().map(|(r0, m)| f(r0, m)).collect()
+        items.iter().map(&f).collect()
     }
 }
 

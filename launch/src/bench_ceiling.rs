@@ -84,9 +84,7 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
             rows as u64 * UPDATES
         ),
     )?;
-    let cpu_before = children_cpu_s();
-    let out_dir = train(&cfg, dir)?;
-    let cpu_s = children_cpu_s() - cpu_before;
+    let (out_dir, cpu_s) = train(&cfg, dir)?;
     let recs = records(&out_dir)?;
     let median = |k: &str| {
         let mut v: Vec<f64> = recs[2..].iter().filter_map(|r| r[k].as_f64()).collect();
@@ -102,9 +100,11 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
     }))
 }
 
-/// Runs `dail train --quiet --config cfg` into `dir/run` as a child process; that run dir.
-pub(crate) fn train(cfg: &Path, dir: &Path) -> Result<std::path::PathBuf> {
+/// Runs `dail train --quiet --config cfg` into `dir/run` as a child process; that run dir and
+/// the CPU seconds of all its processes.
+pub(crate) fn train(cfg: &Path, dir: &Path) -> Result<(std::path::PathBuf, f64)> {
     let run = dir.join("run");
+    let cpu_before = children_cpu_s();
     let out = std::process::Command::new(std::env::current_exe()?)
         .args(["train", "--quiet", "--config"])
         .arg(cfg)
@@ -119,13 +119,13 @@ pub(crate) fn train(cfg: &Path, dir: &Path) -> Result<std::path::PathBuf> {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    Ok(run)
+    Ok((run, children_cpu_s() - cpu_before))
 }
 
 /// CPU seconds (user + system) of every child process this process has waited for, and of
 /// the children they waited for: a `dail train` run's supervisor waits for its learner and
-/// actors, so the difference across [`train`] is the CPU time of the whole run.
-pub(crate) fn children_cpu_s() -> f64 {
+/// actors, so the difference across a run is the CPU time of the whole run.
+fn children_cpu_s() -> f64 {
     // SAFETY: getrusage writes one `rusage` into the zeroed struct it is given.
     let mut u: libc::rusage = unsafe { std::mem::zeroed() };
     if unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } != 0 {

@@ -147,7 +147,7 @@ mod linked {
             ),
         )?;
         if remote == 0 {
-            let run = crate::bench_ceiling::train(&cfg, dir)?;
+            let (run, _) = crate::bench_ceiling::train(&cfg, dir)?;
             return crate::bench_ceiling::steady_rate(&run);
         }
         let run = dir.join("run");

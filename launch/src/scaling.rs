@@ -109,27 +109,23 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
         serial_update: get(&serial, "update_s")?,
     };
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
-    let mut measured: Vec<(usize, bool, f64, f64)> = vec![];
-    // Per two-actor run: the whole-run rate all cores would give if they did nothing but
-    // this run's work (cores × env steps / CPU seconds of its processes).
-    let mut cpu_bound: Vec<(bool, f64)> = vec![];
+    let mut measured: Vec<DoorRun> = vec![];
     for rep in 0..2 {
         for overlap in [false, true] {
             for n in [1usize, 2] {
                 let dir = scratch.path().join(format!("door-{n}-{overlap}-{rep}"));
-                let r = door_run(n, overlap, &dir)?;
-                measured.push((n, overlap, r.steady, r.whole));
-                if n == 2 {
-                    cpu_bound.push((overlap, cores as f64 * r.env_steps / r.cpu_s));
-                }
+                measured.push(door_run(n, overlap, &dir)?);
             }
         }
     }
-    let pick = |n: usize, overlap: bool, whole: bool| -> Vec<f64> {
+    let runs = |n: usize, overlap: bool| {
         measured
             .iter()
-            .filter(|m| m.0 == n && m.1 == overlap)
-            .map(|m| if whole { m.3 } else { m.2 })
+            .filter(move |m| m.actors == n && m.overlap == overlap)
+    };
+    let pick = |n: usize, overlap: bool, whole: bool| -> Vec<f64> {
+        runs(n, overlap)
+            .map(|m| if whole { m.whole } else { m.steady })
             .collect()
     };
     for overlap in [false, true] {
@@ -144,13 +140,12 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
                 .map(|(b, a)| b / a)
                 .collect()
         };
-        // The most two actors could give over one on these cores: the two-actor run's
-        // CPU-bound rate over the one-actor run's whole-run rate.
-        let bound: Vec<f64> = cpu_bound
-            .iter()
-            .filter(|c| c.0 == overlap)
+        // The most two actors could give over one on these cores: the rate all cores give
+        // doing nothing but the two-actor run's work (cores × env steps / its CPU seconds)
+        // over the one-actor run's whole-run rate.
+        let bound: Vec<f64> = runs(2, overlap)
             .zip(pick(1, overlap, true))
-            .map(|(c, one)| c.1 / one)
+            .map(|(two, one)| cores as f64 * two.env_steps / two.cpu_s / one)
             .collect();
         println!(
             "{}",
@@ -177,6 +172,10 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
 
 /// What one checking run measured.
 struct DoorRun {
+    /// Actor processes.
+    actors: usize,
+    /// `[trpo] overlap_value_fit`.
+    overlap: bool,
     /// Env steps per second between the third and the last update.
     steady: f64,
     /// Env steps over the learner's wall seconds, as `summary.json` gives them.
@@ -199,14 +198,14 @@ fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<DoorRun> {
              checkpoint_every_updates = 0\n[trpo]\noverlap_value_fit = {overlap}\n"
         ),
     )?;
-    let cpu_before = crate::bench_ceiling::children_cpu_s();
-    let run = crate::bench_ceiling::train(&cfg, dir)?;
-    let cpu_s = crate::bench_ceiling::children_cpu_s() - cpu_before;
+    let (run, cpu_s) = crate::bench_ceiling::train(&cfg, dir)?;
     let steady = crate::bench_ceiling::steady_rate(&run)?;
     let s: Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json"))?)?;
     let env_steps = s["env_steps"].as_f64().unwrap_or(f64::NAN);
     let whole = env_steps / s["wall_seconds"].as_f64().unwrap_or(f64::NAN);
     Ok(DoorRun {
+        actors,
+        overlap,
         steady,
         whole,
         env_steps,
@@ -216,7 +215,7 @@ fn door_run(actors: usize, overlap: bool, dir: &Path) -> Result<DoorRun> {
 
 /// The predicted curves for 1–64 actors (a core each) in both schedules, and the measured
 /// steady rates.
-fn draw(parts: &Parts, measured: &[(usize, bool, f64, f64)], out: &Path) -> Result<()> {
+fn draw(parts: &Parts, measured: &[DoorRun], out: &Path) -> Result<()> {
     let ns: Vec<usize> = (1..=64).collect();
     let curve = |overlap| -> Vec<(f64, f64)> {
         ns.iter()
@@ -233,7 +232,7 @@ fn draw(parts: &Parts, measured: &[(usize, bool, f64, f64)], out: &Path) -> Resu
         .iter()
         .chain(&serial)
         .map(|p| p.1)
-        .chain(measured.iter().map(|m| m.2 / 1000.0))
+        .chain(measured.iter().map(|m| m.steady / 1000.0))
         .fold(0.0f64, f64::max)
         * 1.1;
     crate::plot::render(out, (960, 560), |buf| {
@@ -282,8 +281,8 @@ fn draw(parts: &Parts, measured: &[(usize, bool, f64, f64)], out: &Path) -> Resu
         ] {
             let pts = measured
                 .iter()
-                .filter(|m| m.1 == overlap)
-                .map(|m| ((m.0 as f64).log2(), m.2 / 1000.0));
+                .filter(|m| m.overlap == overlap)
+                .map(|m| ((m.actors as f64).log2(), m.steady / 1000.0));
             chart.draw_series(pts.map(|p| Circle::new(p, 5, color.filled())))?;
         }
         chart
