@@ -817,6 +817,14 @@ impl Config {
     ///   region of 0.025 (mjrl's normalised step 0.05 bounds ½·ΔθᵀFΔθ by 0.025), 8000 steps
     ///   (40 episodes) per update; initial log std −0.5 (std 0.61: at std 1 a third of the
     ///   28 actions would be clipped by the env on every step).
+    /// * The value fit and the natural-gradient solve as mjrl's NPG job (DAPG's
+    ///   `rl_scratch.txt`: `vf_epochs` 2, `vf_batch_size` 64, `vf_learn_rate` 1e-3;
+    ///   `FIM_invert_args` 10 CG iterations). Until issue 18 the project's generic fit (30 epochs
+    ///   of 128 rows at 3e-3: 1,890 dependent Adam steps an update) and 15 CG iterations ran
+    ///   here, and the fit alone bounded how fast one learner could train (BENCHMARKS.md). The
+    ///   damping stays 0.1 (mjrl's 1e-4 belongs to its plain NPG step; this TRPO searches its
+    ///   line), and the value net stays 64-64 tanh on normalised observations (mjrl's is 128-128
+    ///   relu on clipped observations with time features).
     /// * No solved threshold: the shaped return has no agreed "solved" value, and success is
     ///   what matters; TRPO trains for `run.total_env_steps` (2M steps).
     /// * Evaluations cost env time the actors wait for (a 200-step episode is ≈ 45 ms): 10
@@ -836,6 +844,10 @@ impl Config {
         self.trpo.gamma = 0.995;
         self.trpo.gae_lambda = 0.97;
         self.trpo.max_kl = 0.025;
+        self.trpo.vf_epochs = 2;
+        self.trpo.vf_minibatch = 64;
+        self.trpo.vf_lr = 1e-3;
+        self.trpo.cg_iters = 10;
         self.run.target_return = None;
         self.run.total_env_steps = ADROIT_TRPO_STEPS;
         self.run.eval_every_steps = 50_000;
