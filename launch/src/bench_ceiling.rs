@@ -11,10 +11,16 @@
 //! with collection (`true`), alternated `REPS` times in one call so both see the same load.
 //! Each line also gives the medians of the update's parts as the learner logs them, and the
 //! CPU seconds of all the run's processes.
+//!
+//! A task whose value fit or CG iterations differ from the generic [`TrpoConfig::default`]
+//! (Door since `1c410ae`: mjrl's 2 × 64-row fit and 10 iterations) gets a third schedule in
+//! the same alternation: serial with the generic keys, the learner as it stood before issue
+//! 18, and the ratio line adds the task's overlapped rate over that one (`over_generic_serial`).
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use dail_common::config::TrpoConfig;
 use serde_json::{json, Value};
 
 /// Task shapes measured: Door (8,000 rows of 39 observations, 28 actions), a dm_control
@@ -35,15 +41,21 @@ pub fn run(wanted: &dyn Fn(&str) -> bool) -> Result<()> {
         if !wanted(&name) {
             continue;
         }
-        let rows = dail_common::config::Config::for_task(task)?
-            .trpo
-            .batch_steps;
+        let trpo = dail_common::config::Config::for_task(task)?.trpo;
+        let rows = trpo.batch_steps;
+        // (overlap_value_fit, extra [trpo] keys): the task's fit in both schedules, then the
+        // generic fit serially where the task's is another.
+        let mut modes: Vec<(bool, Option<String>)> = vec![(false, None), (true, None)];
+        if let Some(generic) = generic_fit(&trpo) {
+            modes.push((false, Some(generic)));
+        }
         let scratch = tempfile::tempdir().context("a scratch directory for the runs")?;
-        let mut by_mode: [Vec<Value>; 2] = [vec![], vec![]];
+        let mut by_mode: Vec<Vec<Value>> = vec![vec![]; modes.len()];
         for rep in 0..REPS {
-            for (m, overlap) in [false, true].into_iter().enumerate() {
-                let dir = scratch.path().join(format!("{overlap}-{rep}"));
-                by_mode[m].push(one_run(task, rows, overlap, &dir)?);
+            for (m, (overlap, keys)) in modes.iter().enumerate() {
+                let dir = scratch.path().join(format!("{m}-{rep}"));
+                let keys = keys.as_deref().unwrap_or("");
+                by_mode[m].push(one_run(task, rows, *overlap, keys, &dir)?);
             }
         }
         let rate = |runs: &[Value]| -> Vec<f64> {
@@ -51,26 +63,51 @@ pub fn run(wanted: &dyn Fn(&str) -> bool) -> Result<()> {
                 .map(|r| r["steps_per_s"].as_f64().unwrap_or(f64::NAN))
                 .collect()
         };
-        for (m, overlap) in [false, true].into_iter().enumerate() {
+        for (m, (overlap, keys)) in modes.iter().enumerate() {
             println!(
                 "{}",
                 json!({"bench": name, "rows_per_update": rows, "actors": ACTORS,
-                       "overlap_value_fit": overlap, "steps_per_s": rate(&by_mode[m]),
-                       "runs": by_mode[m]})
+                       "overlap_value_fit": overlap,
+                       "fit": if keys.is_some() { "generic" } else { "task" },
+                       "steps_per_s": rate(&by_mode[m]), "runs": by_mode[m]})
             );
         }
-        let (before, after) = (rate(&by_mode[0]), rate(&by_mode[1]));
-        let ratios: Vec<f64> = after.iter().zip(&before).map(|(a, b)| a / b).collect();
-        println!(
-            "{}",
-            json!({"bench": format!("{name}/ratio"), "overlapped_over_serial": ratios})
-        );
+        let over =
+            |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a / b).collect() };
+        let (serial, overlapped) = (rate(&by_mode[0]), rate(&by_mode[1]));
+        let mut ratios = json!({"bench": format!("{name}/ratio"),
+                                "overlapped_over_serial": over(&overlapped, &serial)});
+        if let Some(generic) = by_mode.get(2) {
+            ratios["over_generic_serial"] = json!(over(&overlapped, &rate(generic)));
+        }
+        println!("{ratios}");
     }
     Ok(())
 }
 
+/// The `[trpo]` lines that give `task`'s config the generic value fit and CG iterations of
+/// [`TrpoConfig::default`], or `None` where it has them already.
+fn generic_fit(task: &TrpoConfig) -> Option<String> {
+    let g = TrpoConfig::default();
+    let same = (task.vf_epochs, task.vf_minibatch, task.vf_lr, task.cg_iters)
+        == (g.vf_epochs, g.vf_minibatch, g.vf_lr, g.cg_iters);
+    (!same).then(|| {
+        format!(
+            "vf_epochs = {}\nvf_minibatch = {}\nvf_lr = {:e}\ncg_iters = {}\n",
+            g.vf_epochs, g.vf_minibatch, g.vf_lr, g.cg_iters
+        )
+    })
+}
+
 /// One synthetic-actor run; its rate and the medians of its update parts.
-pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Result<Value> {
+/// `trpo_keys`: more `[trpo]` lines for the run's config (empty: the task's defaults).
+pub(crate) fn one_run(
+    task: &str,
+    rows: usize,
+    overlap: bool,
+    trpo_keys: &str,
+    dir: &Path,
+) -> Result<Value> {
     std::fs::create_dir_all(dir)?;
     let cfg = dir.join("bench.toml");
     std::fs::write(
@@ -80,7 +117,7 @@ pub(crate) fn one_run(task: &str, rows: usize, overlap: bool, dir: &Path) -> Res
              [actor]\nsynthetic_env = true\n\
              [run]\ntotal_env_steps = {}\neval_every_steps = 0\nfinal_eval_episodes = 1\n\
              checkpoint_every_updates = 0\n\
-             [trpo]\noverlap_value_fit = {overlap}\n",
+             [trpo]\noverlap_value_fit = {overlap}\n{trpo_keys}",
             rows as u64 * UPDATES
         ),
     )?;
@@ -159,4 +196,29 @@ pub(crate) fn steady_rate(run: &Path) -> Result<f64> {
     let (a, b) = (&recs[2], &recs[recs.len() - 1]);
     let f = |r: &Value, k: &str| r[k].as_f64().unwrap_or(f64::NAN);
     Ok((f(b, "env_steps_trained") - f(a, "env_steps_trained")) / (f(b, "wall_s") - f(a, "wall_s")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dail_common::config::Config;
+
+    /// Door's fit is not the generic one, so its ceiling also runs the generic keys, which
+    /// parse back into exactly the generic fit; CartPole's is the generic fit and runs none.
+    #[test]
+    fn only_a_task_with_its_own_fit_measures_the_generic_one_too() {
+        let door = Config::for_task("door").unwrap().trpo;
+        let keys = generic_fit(&door).expect("Door has mjrl's fit");
+        let back: TrpoConfig = toml::from_str(&keys).unwrap();
+        let g = TrpoConfig::default();
+        assert_eq!(
+            (back.vf_epochs, back.vf_minibatch, back.vf_lr, back.cg_iters),
+            (g.vf_epochs, g.vf_minibatch, g.vf_lr, g.cg_iters)
+        );
+        assert_ne!(door.vf_epochs, g.vf_epochs);
+        assert_eq!(
+            generic_fit(&Config::for_task("cartpole").unwrap().trpo),
+            None
+        );
+    }
 }

@@ -96,6 +96,7 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
             TASK,
             rows,
             overlap,
+            "",
             &scratch.path().join(format!("c{overlap}")),
         )
     };
