@@ -43,46 +43,79 @@ pub fn run(wanted: &dyn Fn(&str) -> bool) -> Result<()> {
         }
         let trpo = dail_common::config::Config::for_task(task)?.trpo;
         let rows = trpo.batch_steps;
-        // (overlap_value_fit, extra [trpo] keys): the task's fit in both schedules, then the
-        // generic fit serially where the task's is another.
-        let mut modes: Vec<(bool, Option<String>)> = vec![(false, None), (true, None)];
-        if let Some(generic) = generic_fit(&trpo) {
-            modes.push((false, Some(generic)));
+        // The task's fit in both schedules, then the generic fit serially where the task's
+        // is another.
+        let mut modes = vec![Mode::task(false), Mode::task(true)];
+        if let Some(keys) = generic_fit(&trpo) {
+            modes.push(Mode {
+                overlap: false,
+                generic_keys: Some(keys),
+                runs: vec![],
+            });
         }
         let scratch = tempfile::tempdir().context("a scratch directory for the runs")?;
-        let mut by_mode: Vec<Vec<Value>> = vec![vec![]; modes.len()];
         for rep in 0..REPS {
-            for (m, (overlap, keys)) in modes.iter().enumerate() {
+            for (m, mode) in modes.iter_mut().enumerate() {
                 let dir = scratch.path().join(format!("{m}-{rep}"));
-                let keys = keys.as_deref().unwrap_or("");
-                by_mode[m].push(one_run(task, rows, *overlap, keys, &dir)?);
+                let keys = mode.generic_keys.as_deref().unwrap_or("");
+                mode.runs
+                    .push(one_run(task, rows, mode.overlap, keys, &dir)?);
             }
         }
-        let rate = |runs: &[Value]| -> Vec<f64> {
-            runs.iter()
-                .map(|r| r["steps_per_s"].as_f64().unwrap_or(f64::NAN))
-                .collect()
-        };
-        for (m, (overlap, keys)) in modes.iter().enumerate() {
+        for mode in &modes {
             println!(
                 "{}",
                 json!({"bench": name, "rows_per_update": rows, "actors": ACTORS,
-                       "overlap_value_fit": overlap,
-                       "fit": if keys.is_some() { "generic" } else { "task" },
-                       "steps_per_s": rate(&by_mode[m]), "runs": by_mode[m]})
+                       "overlap_value_fit": mode.overlap,
+                       "fit": if mode.generic_keys.is_some() { "generic" } else { "task" },
+                       "steps_per_s": mode.rates(), "runs": mode.runs})
             );
         }
-        let over =
-            |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a / b).collect() };
-        let (serial, overlapped) = (rate(&by_mode[0]), rate(&by_mode[1]));
+        let over = |a: &Mode, b: &Mode| -> Vec<f64> {
+            a.rates()
+                .iter()
+                .zip(b.rates())
+                .map(|(a, b)| a / b)
+                .collect()
+        };
+        let (serial, overlapped) = (&modes[0], &modes[1]);
         let mut ratios = json!({"bench": format!("{name}/ratio"),
-                                "overlapped_over_serial": over(&overlapped, &serial)});
-        if let Some(generic) = by_mode.get(2) {
-            ratios["over_generic_serial"] = json!(over(&overlapped, &rate(generic)));
+                                "overlapped_over_serial": over(overlapped, serial)});
+        if let Some(generic) = modes.iter().find(|m| m.generic_keys.is_some()) {
+            ratios["over_generic_serial"] = json!(over(overlapped, generic));
         }
         println!("{ratios}");
     }
     Ok(())
+}
+
+/// One schedule of the alternation and the runs it measured.
+struct Mode {
+    /// `[trpo] overlap_value_fit`.
+    overlap: bool,
+    /// The generic fit's `[trpo]` lines ([`generic_fit`]); `None`: the task's own fit.
+    generic_keys: Option<String>,
+    /// Each repetition's line of [`one_run`].
+    runs: Vec<Value>,
+}
+
+impl Mode {
+    /// The task's own fit in schedule `overlap`.
+    fn task(overlap: bool) -> Self {
+        Self {
+            overlap,
+            generic_keys: None,
+            runs: vec![],
+        }
+    }
+
+    /// Each run's env steps trained per second.
+    fn rates(&self) -> Vec<f64> {
+        self.runs
+            .iter()
+            .map(|r| r["steps_per_s"].as_f64().unwrap_or(f64::NAN))
+            .collect()
+    }
 }
 
 /// The `[trpo]` lines that give `task`'s config the generic value fit and CG iterations of
