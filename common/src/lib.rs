@@ -10,6 +10,7 @@
 //! - `bridge` (feature `link`): the run's services extended to other hosts through iceoryx2's
 //!   link over Zenoh;
 //! - [`logits`]: sigmoid, softplus, softmax (and its backward), log-sum-exp, argmax;
+//! - [`heap`]: glibc's `malloc` told to keep freed memory (the learner's batch buffers);
 //! - [`nn`]: run-time-width MLPs on dfdx, the only module that names dfdx types;
 //! - [`dail_gan_tp_config`]: the third-person DAIL-GAN's hyper-parameters (`[dail_gan_tp]`);
 //! - [`gwil_config`]: GWIL's hyper-parameters (`[gwil]`);
@@ -40,6 +41,7 @@ pub mod error;
 pub mod eval_result;
 pub mod gama_pa_config;
 pub mod gwil_config;
+pub mod heap;
 pub mod logits;
 pub mod nn;
 pub mod normalizer;

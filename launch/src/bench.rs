@@ -40,6 +40,8 @@ const ACT: usize = 1;
 /// `dail bench`.
 pub fn bench(a: BenchArgs) -> Result<()> {
     dail_common::nn::size_rayon_pool(a.threads);
+    // As the learner's process does (`dail learner`), so the learner benches time its heap.
+    dail_common::heap::keep_freed_memory();
     let secs = a.seconds;
     let wanted = |name: &str| a.only.as_deref().is_none_or(|o| name.contains(o));
     for id in ENV_IDS

@@ -14,6 +14,8 @@ pub fn learner(a: RoleArgs) -> Result<()> {
     let (cfg, run_id) = load_run(&a.run)?;
     // Before any network computation: the first one would size rayon's pool by itself.
     dail_common::nn::size_rayon_pool(cfg.run.learner_threads);
+    // Each update frees and takes again the same batch-sized buffers: keep them.
+    dail_common::heap::keep_freed_memory();
     let mut learner = Learner::<Ipc>::new(cfg, &a.run, &run_id)?;
     if a.resume {
         learner.resume_from_newest()?;

@@ -68,6 +68,7 @@ pub fn run(
 ) -> Result<Summary> {
     // Actors and learner take turns on this thread; the learner's chunks may use more.
     dail_common::nn::size_rayon_pool(cfg.run.learner_threads);
+    dail_common::heap::keep_freed_memory();
     let mut learner = Learner::<InProcess>::new(cfg.clone(), dir, run_id)?;
     let mut actors = (0..cfg.actors)
         .map(|i| ActorWorker::<InProcess>::new(&cfg, run_id, i))
