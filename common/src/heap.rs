@@ -6,7 +6,8 @@
 //! to the kernel, and so does free memory at the top of the heap beyond the trim threshold,
 //! so the next update takes its pages again through page faults that zero them. On this
 //! project's Door update that was about a fifth of the learner's time
-//! (`dail bench --only trpo/update/door`: 0.104 s → 0.082 s on two threads; BENCHMARKS.md).
+//! (`dail bench --only trpo/update/door`: ≈ 20 % less on two threads, 23 % on one;
+//! BENCHMARKS.md, "the learner keeps freed heap memory").
 //!
 //! [`keep_freed_memory`] raises both thresholds once at process start. It changes where
 //! buffers live, never what is computed in them: results are the same to the bit. The cost
