@@ -448,7 +448,9 @@ impl<S: Service> ActorWorker<S> {
             }
             match self.poll()? {
                 Poll::Busy => {}
-                Poll::Idle => self.ports.wait(self.heartbeat_every)?,
+                Poll::Idle => {
+                    self.ports.wait(self.heartbeat_every)?;
+                }
                 Poll::Shutdown => break,
             }
         }

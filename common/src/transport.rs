@@ -474,6 +474,18 @@ impl<S: Service> LearnerPorts<S> {
         let _ = self.weights.update_connections();
     }
 
+    /// Delivers the history sample (the current weights) to subscribers that attached since
+    /// the last call and wakes the actors to take it. Without the wake-up an actor that joined
+    /// after the weights went out would hold them unread until its own heartbeat timer ends
+    /// its wait (`transport.heartbeat_ms`, 200 ms by default, at every start).
+    pub fn offer_history(&self) -> Result<(), CommonError> {
+        self.refresh_connections();
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(to_actors::WEIGHTS))
+            .map_err(|e| CommonError::transport("notify actors", e))?;
+        Ok(())
+    }
+
     /// Blocks until an actor signals (fragment or heartbeat) or `timeout` passes. Also refreshes
     /// the weights publisher's connections so late subscribers receive the history sample.
     pub fn wait(&self, timeout: Duration) -> Result<(), CommonError> {
@@ -645,11 +657,20 @@ impl<S: Service> ActorPorts<S> {
         Ok(())
     }
 
-    /// Blocks until the learner signals or `timeout` passes.
-    pub fn wait(&self, timeout: Duration) -> Result<(), CommonError> {
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) => Ok(()),
-            Err(_) if self.services.termination_requested() => Ok(()),
+    /// Blocks until the learner signals or `timeout` passes (zero: takes what is pending
+    /// without blocking). Returns how many of the learner's wake-ups it took (0: the timeout
+    /// passed, or a signal arrived).
+    pub fn wait(&self, timeout: Duration) -> Result<usize, CommonError> {
+        let mut wakeups = 0;
+        let count = |_| wakeups += 1;
+        let waited = if timeout.is_zero() {
+            self.listener.try_wait(count)
+        } else {
+            self.listener.timed_wait(count, timeout)
+        };
+        match waited {
+            Ok(_) => Ok(wakeups),
+            Err(_) if self.services.termination_requested() => Ok(wakeups),
             Err(e) => Err(CommonError::transport("actor wait", e)),
         }
     }

@@ -405,7 +405,9 @@ pub fn publisher(a: BenchPublisherArgs) -> Result<()> {
                     last = Some(v);
                     ports.send_fragment(len, |h, _| header(h, v))?;
                 }
-                _ => ports.wait(Duration::from_millis(100))?,
+                _ => {
+                    ports.wait(Duration::from_millis(100))?;
+                }
             }
         }
         return Ok(());

@@ -827,7 +827,13 @@ impl<S: Service> Learner<S> {
         }
         self.counters.actor_joins += joined_now;
         if joined_now > 0 {
-            self.republish_last_weights()?;
+            // Across hosts the history sample does not reach: the weights go out again. On
+            // this host it does, once the publisher connects the newcomer; wake it to take it.
+            if self.last_weights.is_some() {
+                self.republish_last_weights()?;
+            } else {
+                self.ports.offer_history()?;
+            }
         }
         for id in leaving {
             if self.actors.remove(&id).is_some() {
@@ -2053,6 +2059,37 @@ mod tests {
             assert_eq!(learner.counters.actor_joins, 1);
             let _ = std::fs::remove_dir_all(&dir);
         }
+    }
+
+    /// An actor that attaches after the weights went out (every actor at start) is woken
+    /// with them when its first heartbeat arrives; it does not sit out its heartbeat timer
+    /// holding nothing to collect with.
+    #[test]
+    fn an_actor_that_joins_after_the_weights_went_out_is_woken_with_them() {
+        let run = format!("t-join-wake-{}", std::process::id());
+        let (mut learner, spec, dir) = learner_for(&run, "");
+        let actor = dail_common::transport::ActorPorts::<InProcess>::new(&spec, 0, 64).unwrap();
+        let tag = run_tag(&run);
+        // Nothing has woken it: version 0 went out before it attached.
+        assert_eq!(actor.wait(Duration::ZERO).unwrap(), 0);
+        actor
+            .heartbeat(waiting(0, tag, u64::MAX, learner.epoch, 0))
+            .unwrap();
+        learner.poll().unwrap();
+        assert_eq!(learner.counters.actor_joins, 1);
+        assert!(
+            actor.wait(Duration::ZERO).unwrap() > 0,
+            "the joining actor was not woken"
+        );
+        let mut version = None;
+        assert!(actor
+            .latest_weights(|h, _| version = Some(h.policy_version))
+            .unwrap());
+        assert_eq!(version, Some(0));
+        // Nobody joined since: no further wake-up.
+        learner.poll().unwrap();
+        assert_eq!(actor.wait(Duration::ZERO).unwrap(), 0);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// The policy step and the value fit run side by side, and every network call splits its
