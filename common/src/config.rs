@@ -191,8 +191,8 @@ pub struct RunConfig {
     pub keep_checkpoints: usize,
     /// Threads the learner's network computations use (0: one per core). TRPO is on-policy:
     /// the actors wait while the learner updates, so the update can have every core. Each
-    /// batch is cut into fixed 64-row chunks summed in row order, so results do not depend on
-    /// this number.
+    /// batch is cut into chunks set by its size alone (64 rows; about 16 chunks of a batch over
+    /// 1,024 rows) and summed in row order, so results do not depend on this number.
     pub learner_threads: usize,
 }
 

@@ -41,13 +41,17 @@
 //! `out` entries.
 //!
 //! # Chunks and threads
-//! Every call cuts its batch into chunks of [`CHUNK_ROWS`] rows and runs them on
-//! rayon's pool — in parallel when the pool has more than one thread — then joins
-//! the results in row order (outputs concatenated, parameter gradients summed chunk
-//! by chunk). The result is therefore bit-identical whatever the thread count (a unit
-//! test checks it), and every buffer is chunk-sized, so `malloc` serves it from its
-//! free lists (no `mmap` and page faults on first touch, as whole-batch buffers of
-//! 2,048 rows had).
+//! Every call cuts its batch into chunks ([`chunk_rows`]: 64 rows, or about a sixteenth of
+//! a batch of more than 1,024 rows, at most 512) and runs them on rayon's pool — in
+//! parallel when the pool has more than one thread — then joins the results in row order
+//! (outputs concatenated, parameter gradients summed chunk by chunk). The chunks depend on
+//! the batch's size alone, so the result is bit-identical whatever the thread count (a unit
+//! test checks it). Every buffer is chunk-sized, at most 128 KiB for a 64-wide layer, so
+//! `malloc` serves it from its free lists (no `mmap` and page faults on first touch, as
+//! whole-batch buffers of 2,048 rows had). Larger chunks of large batches cost fewer calls
+//! and give each weight-gradient product (`gᵀ·h`, summed over the chunk's rows) a longer
+//! inner dimension: a Door TRPO update (8,000 rows) took ≈ 20 % less time in 512-row chunks
+//! than in 64-row ones (BENCHMARKS.md).
 //!
 //! dfdx's matmul asks rayon for `rayon::current_num_threads()` and hands that to
 //! `gemm`, which would also split large products over the *global* pool; the first
@@ -152,7 +156,7 @@ struct Layer {
 /// See the [module docs](self) for the flat parameter order.
 pub struct Mlp {
     /// Holds the weights and runs the products. Its allocation cache is off: every
-    /// buffer is at most one chunk ([`CHUNK_ROWS`] rows) wide, which `malloc` serves
+    /// buffer is at most one chunk ([`chunk_rows`]) wide, which `malloc` serves
     /// without locks or page faults.
     dev: Cpu,
     sizes: Vec<usize>,
@@ -617,7 +621,7 @@ impl Mlp {
 pub struct Linearization<'a> {
     net: &'a Mlp,
     batch: usize,
-    /// Per chunk of [`CHUNK_ROWS`] rows, in row order: its first row, its rows and
+    /// Per chunk ([`chunk_rows`]), in row order: its first row, its rows and
     /// `[x, h1, …, out]`.
     chunks: Vec<(usize, usize, Vec<Vec<f32>>)>,
 }
@@ -675,10 +679,27 @@ impl Linearization<'_> {
     }
 }
 
-/// Rows per chunk: every call splits its batch into chunks of this many rows, runs them on
-/// rayon's pool (in parallel when it has more than one thread) and joins the results in row
-/// order, so every result is the same whatever the thread count.
+/// The fewest rows a chunk has (unless the batch has fewer): every call splits its batch into
+/// chunks of [`chunk_rows`] rows, runs them on rayon's pool (in parallel when it has more
+/// than one thread) and joins the results in row order, so every result is the same whatever
+/// the thread count.
 pub const CHUNK_ROWS: usize = 64;
+
+/// The most rows a chunk has: 512 rows of a 64-wide layer are 128 KiB.
+pub const MAX_CHUNK_ROWS: usize = 512;
+
+/// Rows per chunk of a `batch`-row call: about a sixteenth of the batch, rounded up to a
+/// multiple of [`CHUNK_ROWS`], and from [`CHUNK_ROWS`] to [`MAX_CHUNK_ROWS`]. Up to 1,024 rows
+/// that is 64 (CartPole's TRPO batch, every minibatch); 2,048 rows (Acrobot, Pendulum) go in
+/// 16 chunks of 128, 8,000 (Adroit, dm_control) in 16 of 512 (the last 320). A function of
+/// the batch alone, never of the threads, so results do not depend on the pool's size; 16
+/// chunks keep 16 threads busy.
+pub fn chunk_rows(batch: usize) -> usize {
+    batch
+        .div_ceil(16)
+        .next_multiple_of(CHUNK_ROWS)
+        .clamp(CHUNK_ROWS, MAX_CHUNK_ROWS)
+}
 
 /// The sum of equally long vectors, added in order (so it does not depend on the threads).
 fn sum_in_order(len: usize, parts: Vec<Vec<f32>>) -> Vec<f32> {
@@ -695,9 +716,10 @@ fn over_chunks<R: Send>(batch: usize, f: impl Fn(usize, usize) -> R + Sync) -> V
     if (1..=CHUNK_ROWS).contains(&batch) {
         return vec![f(0, batch)];
     }
+    let rows = chunk_rows(batch);
     let chunks: Vec<(usize, usize)> = (0..batch)
-        .step_by(CHUNK_ROWS)
-        .map(|r0| (r0, CHUNK_ROWS.min(batch - r0)))
+        .step_by(rows)
+        .map(|r0| (r0, rows.min(batch - r0)))
         .collect();
     in_row_order(&chunks, |&(r0, m)| f(r0, m))
 }
@@ -1161,8 +1183,8 @@ mod tests {
             };
             let net = random_net(&case, &mut rng);
             let t = randn(net.num_params(), 1.0, &mut rng);
-            for b in [600, 601, 600] {
-                assert!(b > 2 * CHUNK_ROWS);
+            for b in [600, 601, 600, 3000] {
+                assert!(b > 2 * chunk_rows(b));
                 let x = randn(b * 4, 1.0, &mut rng);
                 let u = randn(b * 2, 1.0, &mut rng);
                 let big = net.vjp(&x, b, &u);
@@ -1453,7 +1475,33 @@ mod tests {
         assert!(tanh(f32::NAN).is_nan());
     }
 
-    /// Chunks run on however many threads rayon has; the results must be bit-identical.
+    /// Batches up to 1,024 rows keep 64-row chunks; larger ones are cut into about 16.
+    #[test]
+    fn large_batches_are_cut_into_about_sixteen_chunks() {
+        for (batch, rows) in [
+            (1, 64),
+            (64, 64),
+            (1024, 64),
+            (1025, 128),
+            (2048, 128),
+            (3000, 192),
+            (8000, 512),
+            (100_000, MAX_CHUNK_ROWS),
+        ] {
+            assert_eq!(chunk_rows(batch), rows, "{batch} rows");
+        }
+        let chunks = over_chunks(8000, |r0, m| (r0, m));
+        assert_eq!(chunks.len(), 16);
+        assert_eq!(chunks[15], (15 * 512, 320));
+        assert!(chunks.windows(2).all(|w| w[0].0 + w[0].1 == w[1].0));
+        assert_eq!(
+            over_chunks(1000, |_, m| m),
+            vec![64; 15].into_iter().chain([40]).collect::<Vec<_>>()
+        );
+    }
+
+    /// Chunks run on however many threads rayon has; the results must be bit-identical, with
+    /// 64-row chunks and with the larger ones of a large batch.
     #[test]
     fn results_do_not_depend_on_the_thread_count() {
         let mut rng = StdRng::seed_from_u64(11);
@@ -1463,18 +1511,19 @@ mod tests {
             batch: 0,
         };
         let net = random_net(&case, &mut rng);
-        let b = 5 * CHUNK_ROWS + 7;
-        let x = randn(b * 5, 1.0, &mut rng);
-        let u = randn(b * 3, 1.0, &mut rng);
-        let t = randn(net.num_params(), 1.0, &mut rng);
-        let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| (net.forward(&x, b), net.vjp(&x, b, &u), net.jvp(&x, b, &t)))
-        };
-        assert_eq!(run(1), run(3));
+        for b in [5 * CHUNK_ROWS + 7, 3001] {
+            let x = randn(b * 5, 1.0, &mut rng);
+            let u = randn(b * 3, 1.0, &mut rng);
+            let t = randn(net.num_params(), 1.0, &mut rng);
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| (net.forward(&x, b), net.vjp(&x, b, &u), net.jvp(&x, b, &t)))
+            };
+            assert_eq!(run(1), run(3));
+        }
     }
 
     /// Forward mode as it was written before [`Linearization`]: the forward product and the
@@ -1523,7 +1572,7 @@ mod tests {
                 batch: 0,
             };
             let net = random_net(&case, &mut rng);
-            for b in [1, 37, 3 * CHUNK_ROWS + 5] {
+            for b in [1, 37, 3 * CHUNK_ROWS + 5, 1500] {
                 let x = randn(b * 39, 1.0, &mut rng);
                 let ts: Vec<Vec<f32>> = (0..3)
                     .map(|_| randn(net.num_params(), 1.0, &mut rng))

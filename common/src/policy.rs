@@ -216,17 +216,21 @@ impl Policy {
                     z[actions[b] as usize] - log_sum_exp(z)
                 })
                 .collect(),
-            ActionHead::Gaussian { dim } => (0..batch)
-                .map(|b| {
-                    (0..dim)
-                        .map(|j| {
-                            let ls = self.log_std[j];
-                            let d = (actions[b * dim + j] - out[b * dim + j]) / ls.exp();
-                            -0.5 * d * d - ls - 0.5 * LOG_2PI
-                        })
-                        .sum()
-                })
-                .collect(),
+            ActionHead::Gaussian { dim } => {
+                // σ per dimension, once (not once a row: the same value, so the same bits).
+                let std: Vec<f32> = self.log_std.iter().map(|ls| ls.exp()).collect();
+                (0..batch)
+                    .map(|b| {
+                        (0..dim)
+                            .map(|j| {
+                                let ls = self.log_std[j];
+                                let d = (actions[b * dim + j] - out[b * dim + j]) / std[j];
+                                -0.5 * d * d - ls - 0.5 * LOG_2PI
+                            })
+                            .sum()
+                    })
+                    .collect()
+            }
         }
     }
 
@@ -270,6 +274,7 @@ impl Policy {
         let od = self.head.out_dim();
         let mut g_out = vec![0.0f32; batch * od];
         let mut g_logstd = vec![0.0f32; self.log_std.len()];
+        let var: Vec<f32> = self.log_std.iter().map(|ls| (2.0 * ls).exp()).collect();
         for b in 0..batch {
             let ratio = (logp[b] - old_logp[b]).exp();
             loss += f64::from(ratio * adv[b]);
@@ -287,7 +292,7 @@ impl Policy {
                 }
                 ActionHead::Gaussian { dim } => {
                     for j in 0..dim {
-                        let s2 = (2.0 * self.log_std[j]).exp();
+                        let s2 = var[j];
                         let d = actions[b * dim + j] - out[b * dim + j];
                         g_out[b * dim + j] = w * d / s2;
                         g_logstd[j] += w * (d * d / s2 - 1.0);
@@ -319,12 +324,17 @@ impl Policy {
                 }
             }
             ActionHead::Gaussian { dim } => {
-                for b in 0..batch {
-                    for j in 0..dim {
+                // Per dimension: log σ_old, log σ_new, σ²_old, 2 σ²_new.
+                let per_dim: Vec<(f64, f64, f64, f64)> = (0..dim)
+                    .map(|j| {
                         let (lso, lsn) = (f64::from(old_log_std[j]), f64::from(self.log_std[j]));
+                        (lso, lsn, (2.0 * lso).exp(), 2.0 * (2.0 * lsn).exp())
+                    })
+                    .collect();
+                for b in 0..batch {
+                    for (j, &(lso, lsn, var_old, two_var_new)) in per_dim.iter().enumerate() {
                         let dm = f64::from(old_out[b * dim + j] - out[b * dim + j]);
-                        kl += lsn - lso + ((2.0 * lso).exp() + dm * dm) / (2.0 * (2.0 * lsn).exp())
-                            - 0.5;
+                        kl += lsn - lso + (var_old + dm * dm) / two_var_new - 0.5;
                     }
                 }
             }
@@ -392,10 +402,10 @@ impl Fisher<'_> {
                 }
             }
             ActionHead::Gaussian { dim } => {
+                let var: Vec<f32> = p.log_std.iter().map(|ls| (2.0 * ls).exp()).collect();
                 for b in 0..batch {
                     for j in 0..dim {
-                        let s2 = (2.0 * p.log_std[j]).exp();
-                        u[b * dim + j] = inv_n * jv[b * dim + j] / s2;
+                        u[b * dim + j] = inv_n * jv[b * dim + j] / var[j];
                     }
                 }
                 tail = v[n_net..].iter().map(|x| 2.0 * x).collect();
