@@ -16,8 +16,11 @@
 //! Steps per second are `B / cycle`.
 //!
 //! **The parts** are measured here: `r` by the rollout loop of the task's learner env, and
-//! `t_adv + t_p` (`perf/update_s`) and `t_f` (`perf/value_fit_s`) by a ceiling run
-//! ([`crate::bench_ceiling`]) whose actors cost nothing. **The check**: real Door runs
+//! `t_adv + t_p` (`perf/update_s`) and `t_f` (`perf/value_fit_s`) by ceiling runs
+//! ([`crate::bench_ceiling`]) whose actors cost nothing: two of each schedule, alternated,
+//! each part the mean of its two runs (one run of each let the serial schedule's update
+//! come out shorter than the overlapped one's policy step on a drifting host, which no
+//! schedule can do). **The check**: real Door runs
 //! (`--algo const-reward`, the task defaults, 96,000 steps) with 1 and 2 actors, alternated
 //! twice, in both schedules; their steady rate (between the third and the last update) beside
 //! the prediction for this machine's cores. `--plot FILE` draws the curve for 1–64 actors.
@@ -91,23 +94,35 @@ pub fn run(secs: f64, wanted: &dyn Fn(&str) -> bool, plot: Option<&Path>) -> Res
     let actor_rate =
         crate::bench::rollout_steps_per_s(cfg.env_id(), cfg.actor.envs_per_actor, secs)?;
     let scratch = tempfile::tempdir().context("a scratch directory for the runs")?;
-    let ceiling = |overlap: bool| {
+    let ceiling = |overlap: bool, rep: usize| {
         crate::bench_ceiling::one_run(
             TASK,
             rows,
             overlap,
             "",
-            &scratch.path().join(format!("c{overlap}")),
+            &scratch.path().join(format!("c{overlap}-{rep}")),
         )
     };
-    let (serial, overlapped) = (ceiling(false)?, ceiling(true)?);
-    let get = |v: &Value, k: &str| v[k].as_f64().context(format!("{k} missing"));
+    // Two runs of each schedule, alternated, so a host whose speed drifts weighs on both
+    // alike; each part is the mean of its two runs' medians.
+    let (mut serial, mut overlapped) = (vec![], vec![]);
+    for rep in 0..2 {
+        serial.push(ceiling(false, rep)?);
+        overlapped.push(ceiling(true, rep)?);
+    }
+    let mean = |runs: &[Value], k: &str| -> Result<f64> {
+        let mut sum = 0.0;
+        for v in runs {
+            sum += v[k].as_f64().context(format!("{k} missing"))?;
+        }
+        Ok(sum / runs.len() as f64)
+    };
     let parts = Parts {
         rows: rows as f64,
         actor_rate,
-        adv_and_policy: get(&overlapped, "update_s")?,
-        fit: get(&overlapped, "value_fit_s")?,
-        serial_update: get(&serial, "update_s")?,
+        adv_and_policy: mean(&overlapped, "update_s")?,
+        fit: mean(&overlapped, "value_fit_s")?,
+        serial_update: mean(&serial, "update_s")?,
     };
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let mut measured: Vec<DoorRun> = vec![];
