@@ -274,7 +274,7 @@ impl Policy {
         let od = self.head.out_dim();
         let mut g_out = vec![0.0f32; batch * od];
         let mut g_logstd = vec![0.0f32; self.log_std.len()];
-        let var: Vec<f32> = self.log_std.iter().map(|ls| (2.0 * ls).exp()).collect();
+        let var = self.variances();
         for b in 0..batch {
             let ratio = (logp[b] - old_logp[b]).exp();
             loss += f64::from(ratio * adv[b]);
@@ -303,6 +303,12 @@ impl Policy {
         let mut grad = self.net.param_grad(obs, batch, &g_out);
         grad.extend_from_slice(&g_logstd);
         (loss / batch as f64, grad)
+    }
+
+    /// σ² of each Gaussian action dimension (empty for a categorical head), taken once per
+    /// call rather than once a row: the same values, so the same bits.
+    fn variances(&self) -> Vec<f32> {
+        self.log_std.iter().map(|ls| (2.0 * ls).exp()).collect()
     }
 
     /// Mean KL(old ‖ self) over the batch, where `old_out` are the old distribution parameters
@@ -402,7 +408,7 @@ impl Fisher<'_> {
                 }
             }
             ActionHead::Gaussian { dim } => {
-                let var: Vec<f32> = p.log_std.iter().map(|ls| (2.0 * ls).exp()).collect();
+                let var = p.variances();
                 for b in 0..batch {
                     for j in 0..dim {
                         u[b * dim + j] = inv_n * jv[b * dim + j] / var[j];
