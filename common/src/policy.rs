@@ -363,6 +363,7 @@ impl Policy {
             policy: self,
             lin,
             out,
+            var: self.variances(),
         }
     }
 }
@@ -376,6 +377,8 @@ pub struct Fisher<'a> {
     lin: Linearization<'a>,
     /// The network's output at the batch.
     out: Vec<f32>,
+    /// σ² of each Gaussian action dimension ([`Policy::variances`]), for every product.
+    var: Vec<f32>,
 }
 
 impl Fisher<'_> {
@@ -408,10 +411,9 @@ impl Fisher<'_> {
                 }
             }
             ActionHead::Gaussian { dim } => {
-                let var = p.variances();
                 for b in 0..batch {
                     for j in 0..dim {
-                        u[b * dim + j] = inv_n * jv[b * dim + j] / var[j];
+                        u[b * dim + j] = inv_n * jv[b * dim + j] / self.var[j];
                     }
                 }
                 tail = v[n_net..].iter().map(|x| 2.0 * x).collect();
